@@ -1,0 +1,344 @@
+# SPDX-License-Identifier: MIT
+"""Specimen shapes: exact volume, bounding box, signed distance (for placement) and gmsh CAD.
+
+Owns the geometric definition of every specimen type. Does not mesh (see ``gmsh_mesh``) and
+does not place particles (see ``hcg_fe2.ldpm.placement``).
+
+Each shape is a frozen dataclass with dimensions in mm. For particle placement the shape is
+reduced to plain data, ``(shape_code, shape_params)``, read by the Numba function
+:func:`signed_distance` (negative inside, distance in mm; for composite shapes a conservative
+bound: ``-signed_distance(x) <= true distance to the boundary``).
+
+Coordinate conventions (match the benchmark meshes of ``shared/data/ldpm-benchmarks``):
+
+* ``Prism(lx, ly, lz)``: ``[0,lx]×[0,ly]×[0,lz]``.
+* ``Cylinder(diameter, height)``: axis z through x = y = 0, ``z ∈ [0, height]``.
+* ``NotchedBeam(length, thickness, depth, notch_width, notch_depth)``: ``x ∈ [0,length]`` (span),
+  ``y ∈ [0,thickness]``, ``z ∈ [0,depth]``; a notch of width ``notch_width`` centred at
+  ``x = length/2`` rises from ``z = 0`` through the whole thickness; its straight part ends at
+  ``z = notch_depth - notch_width/2`` and a semicircular tip reaches ``z = notch_depth``.
+* ``DogBone(width, thickness, length, neck_width, shoulder_length)``: ``x ∈ [0,width]``,
+  ``y ∈ [0,thickness]``, ``z ∈ [0,length]`` (load axis z); both sides of the neck are circular
+  arcs (axis y) through the shoulder corners ``z = shoulder_length`` and ``length -
+  shoulder_length`` and the neck edges at mid-length.
+* ``DeepBeam(length, depth, width)``: plain-concrete box ``x ∈ [0,length]``, ``y ∈ [0,width]``,
+  ``z ∈ [0,depth]`` with the outer geometry of the Kosa beams (``DEEP_BEAMS``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numba
+import numpy as np
+
+from hcg_fe2.errors import InputError, require_positive
+
+SHAPE_BOX = 0
+SHAPE_CYLINDER = 1
+SHAPE_NOTCHED_BEAM = 2
+SHAPE_DOGBONE = 3
+
+
+@dataclass(frozen=True)
+class Prism:
+    """Rectangular prism ``[0,lx]×[0,ly]×[0,lz]`` (mm)."""
+
+    lx: float
+    ly: float
+    lz: float
+    kind: str = field(default="prism", init=False)
+    convex: bool = field(default=True, init=False)
+
+    def __post_init__(self):
+        for name in ("lx", "ly", "lz"):
+            require_positive(f"prism size {name}", getattr(self, name), "mm")
+
+    def volume(self) -> float:
+        """Volume (mm³)."""
+        return self.lx * self.ly * self.lz
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box (lower, upper corners, mm)."""
+        return np.zeros(3), np.array([self.lx, self.ly, self.lz], float)
+
+    def min_feature(self) -> float:
+        """Smallest dimension that must hold several aggregates (mm)."""
+        return min(self.lx, self.ly, self.lz)
+
+    def code(self) -> tuple[int, np.ndarray]:
+        return SHAPE_BOX, np.array([0.0, 0.0, 0.0, self.lx, self.ly, self.lz])
+
+    def add_to_occ(self, occ) -> int:
+        """Create the solid in a gmsh OCC model; return its volume tag."""
+        return occ.addBox(0, 0, 0, self.lx, self.ly, self.lz)
+
+    def describe(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class DeepBeam(Prism):
+    """Plain-concrete deep beam (outer geometry only): length (x), width (y), depth (z), mm."""
+
+    kind: str = field(default="deep_beam", init=False)
+
+    @classmethod
+    def from_dimensions(cls, length: float, depth: float, width: float) -> "DeepBeam":
+        return cls(length, width, depth)
+
+
+#: Outer geometry of the Kosa deep beams (coarse_graining.md §7): length, depth, width (mm).
+DEEP_BEAMS = {
+    "B2": (1100.0, 475.0, 240.0),
+    "B8": (1500.0, 475.0, 240.0),
+    "B10": (1900.0, 475.0, 240.0),
+    "B11": (1900.0, 475.0, 240.0),
+    "B12": (1900.0, 475.0, 240.0),
+    "B13": (3800.0, 905.0, 480.0),
+}
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Circular cylinder, axis z through the origin, ``z ∈ [0, height]`` (mm)."""
+
+    diameter: float
+    height: float
+    kind: str = field(default="cylinder", init=False)
+    convex: bool = field(default=True, init=False)
+
+    def __post_init__(self):
+        require_positive("cylinder diameter", self.diameter, "mm")
+        require_positive("cylinder height", self.height, "mm")
+
+    def volume(self) -> float:
+        return math.pi * self.diameter**2 / 4.0 * self.height
+
+    def bounds(self):
+        r = self.diameter / 2
+        return np.array([-r, -r, 0.0]), np.array([r, r, self.height])
+
+    def min_feature(self) -> float:
+        return min(self.diameter, self.height)
+
+    def code(self):
+        return SHAPE_CYLINDER, np.array([self.diameter / 2, self.height])
+
+    def add_to_occ(self, occ) -> int:
+        return occ.addCylinder(0, 0, 0, 0, 0, self.height, self.diameter / 2)
+
+    def describe(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class NotchedBeam:
+    """Notched beam for three-point bending (see module docstring for the layout, mm)."""
+
+    length: float
+    thickness: float
+    depth: float
+    notch_width: float = 5.0
+    notch_depth: float = 102.5
+    kind: str = field(default="notched_beam", init=False)
+    convex: bool = field(default=False, init=False)
+
+    def __post_init__(self):
+        for name in ("length", "thickness", "depth", "notch_width", "notch_depth"):
+            require_positive(f"notched beam {name}", getattr(self, name), "mm")
+        if self.notch_width >= self.length:
+            raise InputError(f"notch_width = {self.notch_width} must be < beam length = {self.length} mm")
+        if not (self.notch_width / 2 < self.notch_depth < self.depth):
+            raise InputError(
+                f"notch_depth = {self.notch_depth} must lie in ({self.notch_width / 2}, {self.depth}) mm "
+                "(between the tip radius and the beam depth)")
+
+    def volume(self) -> float:
+        w, r = self.notch_width, self.notch_width / 2
+        straight = self.notch_depth - r
+        notch_area = w * straight + 0.5 * math.pi * r * r
+        return (self.length * self.depth - notch_area) * self.thickness
+
+    def bounds(self):
+        return np.zeros(3), np.array([self.length, self.thickness, self.depth], float)
+
+    def min_feature(self) -> float:
+        return min((self.length - self.notch_width) / 2, self.thickness, self.depth - self.notch_depth)
+
+    def code(self):
+        return SHAPE_NOTCHED_BEAM, np.array([
+            self.length, self.thickness, self.depth, self.notch_width, self.notch_depth])
+
+    def add_to_occ(self, occ) -> int:
+        r = self.notch_width / 2
+        straight = self.notch_depth - r
+        box = occ.addBox(0, 0, 0, self.length, self.thickness, self.depth)
+        slot = occ.addBox(self.length / 2 - r, 0, 0, self.notch_width, self.thickness, straight)
+        tip = occ.addCylinder(self.length / 2, 0, straight, 0, self.thickness, 0, r)
+        out, _ = occ.cut([(3, box)], [(3, slot), (3, tip)])
+        return out[0][1]
+
+    def describe(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class DogBone:
+    """Dog-bone tension specimen with circular-arc neck (see module docstring, mm)."""
+
+    width: float = 150.0
+    thickness: float = 50.0
+    length: float = 150.0
+    neck_width: float = 60.0
+    shoulder_length: float = 25.0
+    kind: str = field(default="dogbone", init=False)
+    convex: bool = field(default=False, init=False)
+
+    def __post_init__(self):
+        for name in ("width", "thickness", "length", "neck_width", "shoulder_length"):
+            require_positive(f"dogbone {name}", getattr(self, name), "mm")
+        if not self.neck_width < self.width:
+            raise InputError(f"dogbone neck_width = {self.neck_width} must be < width = {self.width} mm")
+        if not 2 * self.shoulder_length < self.length:
+            raise InputError(
+                f"dogbone shoulder_length = {self.shoulder_length} must be < length/2 = {self.length / 2} mm")
+        if (self.width - self.neck_width) / 2 > self.length / 2 - self.shoulder_length:
+            raise InputError(
+                f"dogbone neck inset (width - neck_width)/2 = {(self.width - self.neck_width) / 2} mm must be "
+                f"<= length/2 - shoulder_length = {self.length / 2 - self.shoulder_length} mm")
+
+    def arc(self) -> tuple[float, float]:
+        """Radius and centre offset of the left arc: centre ``(xc, length/2)`` (mm)."""
+        inset = (self.width - self.neck_width) / 2
+        half = self.length / 2 - self.shoulder_length
+        radius = (inset**2 + half**2) / (2 * inset)
+        return radius, inset - radius
+
+    def volume(self) -> float:
+        radius, xc = self.arc()
+        half = self.length / 2 - self.shoulder_length
+        # area of the circular segment cut from one side: region x < xc + sqrt(R²-(z-zc)²), x > 0
+        theta = math.asin(half / radius)
+        segment = radius**2 * theta - half * (-xc)  # ∫(xc + sqrt(R²-s²)) ds over |s|<half
+        return (self.width * self.length - 2 * segment) * self.thickness
+
+    def bounds(self):
+        return np.zeros(3), np.array([self.width, self.thickness, self.length], float)
+
+    def min_feature(self) -> float:
+        return min(self.neck_width, self.thickness)
+
+    def code(self):
+        radius, xc = self.arc()
+        return SHAPE_DOGBONE, np.array([self.width, self.thickness, self.length, radius, xc])
+
+    def add_to_occ(self, occ) -> int:
+        radius, xc = self.arc()
+        zc = self.length / 2
+        box = occ.addBox(0, 0, 0, self.width, self.thickness, self.length)
+        left = occ.addCylinder(xc, 0, zc, 0, self.thickness, 0, radius)
+        right = occ.addCylinder(self.width - xc, 0, zc, 0, self.thickness, 0, radius)
+        out, _ = occ.cut([(3, box)], [(3, left), (3, right)])
+        return out[0][1]
+
+    def describe(self) -> dict:
+        return asdict(self)
+
+
+SHAPES = ("prism", "cylinder", "notched_beam", "dogbone", "deep_beam")
+
+
+def make_shape(kind: str, size=None):
+    """Build a shape from a name and a list of dimensions (mm), with defaults per shape.
+
+    * ``prism``: ``lx ly lz``
+    * ``cylinder``: ``diameter height``
+    * ``notched_beam``: ``length thickness depth [notch_width notch_depth]``
+    * ``dogbone``: ``width thickness length [neck_width shoulder_length]``
+    * ``deep_beam``: ``length depth width``, or a Kosa beam name via :data:`DEEP_BEAMS`
+    """
+    kind = kind.replace("-", "_")
+    if kind == "box":
+        kind = "prism"
+    if kind not in SHAPES:
+        raise InputError(f"shape = {kind!r} is unknown; allowed: {', '.join(SHAPES)}")
+    size = [] if size is None else list(size)
+    expected = {"prism": (3, 3), "cylinder": (2, 2), "notched_beam": (3, 5), "dogbone": (0, 5),
+                "deep_beam": (0, 3)}[kind]
+    if isinstance(size, (list, tuple)) and len(size) == 1 and isinstance(size[0], str):
+        if kind != "deep_beam" or size[0] not in DEEP_BEAMS:
+            raise InputError(f"size = {size[0]!r}: named sizes exist only for deep_beam: {', '.join(DEEP_BEAMS)}")
+        return DeepBeam.from_dimensions(*DEEP_BEAMS[size[0]])
+    if not expected[0] <= len(size) <= expected[1] or (kind == "deep_beam" and len(size) not in (0, 3)):
+        raise InputError(f"size for shape {kind!r} takes {expected[0]}–{expected[1]} numbers (mm), got {len(size)}")
+    size = [float(s) for s in size]
+    if kind == "prism":
+        return Prism(*size)
+    if kind == "cylinder":
+        return Cylinder(*size)
+    if kind == "notched_beam":
+        return NotchedBeam(*size)
+    if kind == "dogbone":
+        return DogBone(*size)
+    return DeepBeam.from_dimensions(*(size or DEEP_BEAMS["B2"]))
+
+
+@numba.njit(cache=True)
+def _box_sdf(x, y, z, x0, y0, z0, x1, y1, z1):
+    dx = max(x0 - x, x - x1)
+    dy = max(y0 - y, y - y1)
+    dz = max(z0 - z, z - z1)
+    inside = min(max(dx, max(dy, dz)), 0.0)
+    ox = max(dx, 0.0)
+    oy = max(dy, 0.0)
+    oz = max(dz, 0.0)
+    return inside + math.sqrt(ox * ox + oy * oy + oz * oz)
+
+
+@numba.njit(cache=True)
+def signed_distance(code, params, x, y, z):
+    """Signed distance (mm) of point (x, y, z) to the shape boundary; negative inside.
+
+    For composite shapes (notch, dog-bone) the value inside is ``max`` of the parts' signed
+    distances, a conservative bound: a sphere of radius r centred at a point with
+    ``signed_distance <= -r`` lies inside the shape.
+    """
+    if code == SHAPE_BOX:
+        return _box_sdf(x, y, z, params[0], params[1], params[2], params[3], params[4], params[5])
+    if code == SHAPE_CYLINDER:
+        radius = params[0]
+        height = params[1]
+        dr = math.sqrt(x * x + y * y) - radius
+        dz = max(-z, z - height)
+        inside = min(max(dr, dz), 0.0)
+        odr = max(dr, 0.0)
+        odz = max(dz, 0.0)
+        return inside + math.sqrt(odr * odr + odz * odz)
+    if code == SHAPE_NOTCHED_BEAM:
+        length, thickness, depth, width, ndepth = params[0], params[1], params[2], params[3], params[4]
+        r = 0.5 * width
+        straight = ndepth - r
+        d = _box_sdf(x, y, z, 0.0, 0.0, 0.0, length, thickness, depth)
+        # the notch is a prism through y: distance in the x-z plane to the slot ∪ tip disc
+        cx = 0.5 * length
+        dslot = _box_sdf(x, 0.0, z, cx - r, -1.0, -1e30, cx + r, 1.0, straight)
+        dtip = math.sqrt((x - cx) ** 2 + (z - straight) ** 2) - r
+        return max(d, -min(dslot, dtip))
+    if code == SHAPE_DOGBONE:
+        width, thickness, length, radius, xc = params[0], params[1], params[2], params[3], params[4]
+        d = _box_sdf(x, y, z, 0.0, 0.0, 0.0, width, thickness, length)
+        zc = 0.5 * length
+        dl = math.sqrt((x - xc) ** 2 + (z - zc) ** 2) - radius
+        dr = math.sqrt((x - (width - xc)) ** 2 + (z - zc) ** 2) - radius
+        return max(d, max(-dl, -dr))
+    return 1e30
+
+
+@numba.njit(cache=True)
+def signed_distance_many(code, params, points):
+    """Vectorised :func:`signed_distance` over ``points`` (n, 3) → (n,) mm."""
+    out = np.empty(points.shape[0])
+    for i in range(points.shape[0]):
+        out[i] = signed_distance(code, params, points[i, 0], points[i, 1], points[i, 2])
+    return out
