@@ -1,0 +1,197 @@
+# SPDX-License-Identifier: MIT
+"""The ``hcg-fe2`` command line: generate, import-workbench, info, export-vtk.
+
+Owns argument parsing and the printed summaries; the work is done by library functions.
+Every subcommand validates its input before any work and exits with status 2 and a one-line
+message naming the bad parameter on an :class:`~hcg_fe2.errors.InputError`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+from hcg_fe2 import __version__
+from hcg_fe2.errors import InputError
+
+
+def _load_mix(value: str):
+    from hcg_fe2.geometry.mix import MixDesign, get_mix
+
+    if value.endswith(".toml"):
+        path = Path(value)
+        if not path.is_file():
+            raise InputError(f"mix file {value!r} does not exist")
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+        data = data.get("mix", data)
+        if "preset" in data:
+            base = get_mix(data.pop("preset")).to_dict()
+            base.update(data)
+            data = base
+        return MixDesign.from_dict(data)
+    return get_mix(value)
+
+
+def _print_summary(spec, wall: float, out: Path | None) -> None:
+    s = spec.summary()
+    lines = [f"particles: {s['particles']}", f"nodes: {s['nodes']} ({s['surface_nodes']} surface)",
+             f"tets: {s['tets']}", f"facets: {s['facets']}"]
+    target = s["target_particle_volume_mm3"]
+    placed = s["placed_particle_volume_mm3"]
+    if target == target:  # not NaN
+        lines.append(f"particle volume: placed {placed:.1f} mm³ / target {target:.1f} mm³ "
+                     f"({100 * placed / target:.3f} %)")
+    else:
+        lines.append(f"particle volume: {placed:.1f} mm³")
+    lines.append(f"tetrahedra volume: {s['tet_volume_mm3']:.6g} mm³")
+    if s.get("seed") is not None:
+        lines.append(f"seed: {s['seed']}")
+    lines.append(f"wall time: {wall:.2f} s")
+    if out is not None:
+        lines.append(f"written: {out}")
+    print("\n".join(lines))
+
+
+def _check_output(path: str | None) -> None:
+    """Validate an output path before any work: .h5 suffix, parent folder creatable."""
+    if path is None:
+        return
+    if Path(path).suffix not in (".h5", ".hdf5"):
+        raise InputError(f"-o/--output = {path!r} must end in .h5 or .hdf5")
+    parent = Path(path).resolve().parent
+    if parent.exists() and not parent.is_dir():
+        raise InputError(f"-o/--output = {path!r}: {parent} is not a folder")
+
+
+def _cmd_generate(args) -> int:
+    from hcg_fe2.geometry.shapes import make_shape
+    from hcg_fe2.io.hdf5 import save_specimen
+
+    _check_output(args.output)
+    if args.seed < 0:
+        raise InputError(f"--seed = {args.seed} must be an integer >= 0")
+    mix = _load_mix(args.mix)
+    t0 = time.perf_counter()
+    if args.shape.replace("-", "_") in ("periodic", "periodic_rve", "rve"):
+        from hcg_fe2.geometry.periodic import generate_periodic_rve
+
+        if not args.size or len(args.size) != 1:
+            raise InputError("--size for a periodic RVE takes one number: the box length L (mm)")
+        spec = generate_periodic_rve(mix, float(args.size[0]), args.seed)
+    else:
+        from hcg_fe2.geometry.specimen import generate_specimen
+
+        shape = make_shape(args.shape, args.size)
+        spec = generate_specimen(mix, shape, args.seed, surface_spacing=args.surface_spacing)
+    out = save_specimen(spec, args.output) if args.output else None
+    if args.vtk:
+        _export_vtk(spec, Path(args.vtk))
+    _print_summary(spec, time.perf_counter() - t0, out)
+    return 0
+
+
+def _cmd_import(args) -> int:
+    from hcg_fe2.geometry.workbench import import_workbench
+    from hcg_fe2.io.hdf5 import save_specimen
+
+    _check_output(args.output)
+    if args.d0 is not None and args.d0 <= 0:
+        raise InputError(f"--d0 = {args.d0} must be > 0 mm")
+    t0 = time.perf_counter()
+    kwargs = {} if args.density is None else {"density": args.density}
+    spec = import_workbench(args.prefix, d0=args.d0, **kwargs)
+    out = save_specimen(spec, args.output) if args.output else None
+    if args.vtk:
+        _export_vtk(spec, Path(args.vtk))
+    _print_summary(spec, time.perf_counter() - t0, out)
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from hcg_fe2.io.hdf5 import load_specimen
+
+    spec = load_specimen(args.file)
+    print(json.dumps(spec.summary(), indent=2))
+    return 0
+
+
+def _export_vtk(spec, outdir: Path) -> None:
+    from hcg_fe2.io.vtk import write_cells_vtu, write_facets_vtu, write_particles_vtu
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    particles = spec.diameters > 0
+    write_particles_vtu(outdir / "particles.vtu", spec.nodes[particles], spec.diameters[particles])
+    f = spec.facets
+    write_facets_vtu(outdir / "facets.vtu", f.vertices,
+                     {"area": f.area, "length": f.length, "volume": f.volume, "normal": f.normal})
+    write_cells_vtu(outdir / "cells.vtu", f.vertices, f.node_a, f.node_b, spec.cells.volume)
+
+
+def _cmd_export(args) -> int:
+    from hcg_fe2.io.hdf5 import load_specimen
+
+    spec = load_specimen(args.file)
+    _export_vtk(spec, Path(args.outdir))
+    print(f"written: {args.outdir}/particles.vtu, facets.vtu, cells.vtu")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hcg-fe2", description="Multiscale LDPM for concrete (mm, N, MPa, s, t).")
+    p.add_argument("--version", action="version", version=f"hcg_fe2 {__version__}")
+    p.add_argument("--log-level", default="WARNING", help="logging level (DEBUG, INFO, WARNING)")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    g = sub.add_parser("generate", help="generate a specimen or a periodic RVE and save it as HDF5")
+    g.add_argument("--mix", default="benchmark",
+                   help="mix preset (benchmark, C30, C35, C40) or a TOML file with MixDesign fields")
+    g.add_argument("--shape", default="prism",
+                   help="prism, cylinder, notched_beam, dogbone, deep_beam or periodic (RVE)")
+    g.add_argument("--size", nargs="*", default=None,
+                   help="dimensions in mm (prism: lx ly lz; cylinder: D H; notched_beam: L T D [w a]; "
+                        "dogbone: W T L [neck shoulder]; deep_beam: L D W or B2|B8|B10|B11|B12|B13; periodic: L)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the particle placement (recorded), >= 0")
+    g.add_argument("--surface-spacing", type=float, default=None,
+                   help="surface-node spacing in mm, within [d0, 2·d0] (default 1.5·d0)")
+    g.add_argument("-o", "--output", default=None, help="output HDF5 file (.h5)")
+    g.add_argument("--vtk", default=None, help="also write particles/facets/cells VTU files into this folder")
+    g.set_defaults(func=_cmd_generate)
+
+    w = sub.add_parser("import-workbench", help="import Chrono Workbench files <prefix>-data-*.dat")
+    w.add_argument("prefix", help="path prefix, e.g. data/prism/prism100x100x200")
+    w.add_argument("--d0", type=float, default=None, help="minimum aggregate diameter d0 in mm (default: inferred)")
+    w.add_argument("--density", type=float, default=None, help="concrete density in t/mm³ (default 2.338e-9)")
+    w.add_argument("-o", "--output", default=None, help="output HDF5 file (.h5)")
+    w.add_argument("--vtk", default=None, help="also write VTU files into this folder")
+    w.set_defaults(func=_cmd_import)
+
+    i = sub.add_parser("info", help="print the summary of a specimen HDF5 file")
+    i.add_argument("file")
+    i.set_defaults(func=_cmd_info)
+
+    e = sub.add_parser("export-vtk", help="write particles/facets/cells VTU files of a specimen HDF5 file")
+    e.add_argument("file")
+    e.add_argument("--outdir", required=True)
+    e.set_defaults(func=_cmd_export)
+    return p
+
+
+def main(argv=None) -> int:
+    from hcg_fe2.log import setup_logging
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(args.log_level)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as err:
+        print(f"hcg-fe2 {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,26 @@
+# SPDX-License-Identifier: MIT
+"""Prism (box) specimen, default 100 x 100 x 200 mm: `python meshes/prism.py --mix benchmark --seed 1 -o prism.h5`."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import main  # noqa: E402
+
+SHAPE = "prism"
+DEFAULT_SIZE = ["100", "100", "200"]
+
+
+def build(mix="benchmark", seed=1, size=None):
+    """Return the generated :class:`~hcg_fe2.geometry.specimen.Specimen`."""
+    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.geometry.shapes import make_shape
+    from hcg_fe2.geometry.specimen import generate_specimen
+
+    size = DEFAULT_SIZE if size is None else size
+    return generate_specimen(get_mix(mix), make_shape(SHAPE, size), seed)
+
+
+if __name__ == "__main__":
+    main(SHAPE, DEFAULT_SIZE, __doc__)
