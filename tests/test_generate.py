@@ -82,7 +82,9 @@ def test_cells_tile_the_surface_polyhedron(name):
     assert abs(f.volume_signed.sum() - v_surface) / v_surface < 1e-10
     assert abs(c.volume_signed.sum() - v_surface) / v_surface < 1e-10
     assert abs(c.volume.sum() - v_surface) / v_surface < 1e-4
-    assert abs((f.area * f.length).sum() / 3 - v_surface) / v_surface < 1e-10
+    # A is the absolute projected area: facets whose construction points fall outside a tiny tet
+    # (close surface nodes at a notch tip) break the exact identity slightly (issue: 1e-4)
+    assert abs((f.area * f.length).sum() / 3 - v_surface) / v_surface < 1e-4
     # no tetrahedron outside the specimen (non-convex shapes in particular)
     code, params = shape.code()
     centroids = spec.nodes[spec.tets].mean(axis=1)

@@ -19,14 +19,13 @@ points. Gmsh is GPL and imported lazily, only inside these functions.
 from __future__ import annotations
 
 import contextlib
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
 
-__all__ = ["SurfaceMesh", "MeshingError", "build_surface_mesh", "tetrahedralize"]
+__all__ = ["SurfaceMesh", "MeshingError", "build_surface_mesh", "tetrahedralize", "tet_volumes"]
 
 #: Relative tolerance (× specimen size) for snapping nodes onto axis-aligned planar faces.
 SNAP_REL_TOL = 1e-9
@@ -111,8 +110,11 @@ def _import_gmsh():
 def _gmsh_session(name: str):
     """Initialise gmsh (unless already running), yield the module, always clean up.
 
-    If gmsh is already initialised by someone else, a separate model is used, the options
-    changed here are restored afterwards and gmsh is left initialised.
+    If gmsh is already initialised (``gmsh.isInitialized()`` where it exists — gmsh 4.8 lacks
+    it, so there only sessions opened by this module are detected), a separate model is
+    used, the options changed here are restored afterwards and gmsh is left initialised.
+    Options are set explicitly (no user gmshrc is read) so that pass 1 and pass 2 mesh the
+    surface identically.
     """
     global _session_active
     gmsh = _import_gmsh()
@@ -122,6 +124,7 @@ def _gmsh_session(name: str):
     if external:
         previous_model = gmsh.model.getCurrent()
         for opt in ("General.Terminal", "General.NumThreads", "Mesh.MeshSizeMin", "Mesh.MeshSizeMax",
+                    "Mesh.Algorithm", "Mesh.MeshSizeFromCurvature",
                     "Mesh.Optimize", "Mesh.Algorithm3D", "Mesh.MeshSizeExtendFromBoundary",
                     "Mesh.MeshSizeFromPoints"):
             saved[opt] = gmsh.option.getNumber(opt)
@@ -149,8 +152,18 @@ def _gmsh_session(name: str):
 def _set_surface_options(gmsh, spacing: float) -> None:
     gmsh.option.setNumber("Mesh.MeshSizeMin", spacing)
     gmsh.option.setNumber("Mesh.MeshSizeMax", spacing)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay (gmsh default), explicit
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
     gmsh.option.setNumber("Mesh.Optimize", 0)
     gmsh.option.setNumber("Mesh.Algorithm3D", 10)  # HXT
+
+
+def _generate(gmsh, dim: int, what: str) -> None:
+    """``gmsh.model.mesh.generate(dim)`` with gmsh's bare exceptions turned into MeshingError."""
+    try:
+        gmsh.model.mesh.generate(dim)
+    except Exception as exc:  # gmsh raises plain Exception
+        raise MeshingError(f"gmsh failed to generate the {what}: {exc}") from exc
 
 
 def _shape_size(shape) -> float:
@@ -179,34 +192,59 @@ def _raw_surface(gmsh):
     return tags, xyz, tri
 
 
-def _plane_snaps(gmsh, shape, size: float):
-    """List of (node tags, axis, value) for nodes of the axis-aligned planar faces.
+def _plane_snaps(gmsh, shape, size: float, tags: np.ndarray, xyz: np.ndarray):
+    """List of (node tags, axis, value) for the nodes of axis-aligned planar faces.
 
-    The plane value is the shape's bounding-box coordinate if within tolerance (OCC boolean
-    operations leave ~1e-13 noise on vertices), otherwise the median of the face's CAD vertex
-    coordinates.
+    A planar face is axis-aligned along ``axis`` if its mesh nodes (boundary included) spread
+    less than the tolerance along it. The plane value is the shape's bounding-box coordinate
+    if within tolerance (OCC boolean operations leave ~1e-13 noise on vertices), otherwise the
+    median node coordinate.
     """
     lo, hi = (np.asarray(v, float) for v in shape.bounds())
     tol = SNAP_REL_TOL * size
+    lookup = np.full(int(tags.max()) + 1, -1, np.int64)
+    lookup[tags] = np.arange(tags.size)
     snaps = []
     for _, face in gmsh.model.getEntities(2):
         if gmsh.model.getType(2, face) != "Plane":
             continue
-        verts = [t for d, t in gmsh.model.getBoundary([(2, face)], False, False, True) if d == 0]
-        if not verts:
+        ntags, _, _ = gmsh.model.mesh.getNodes(2, face, True, False)
+        ntags = np.unique(np.asarray(ntags, np.int64))
+        if ntags.size < 3:
             continue
-        vxyz = np.array([gmsh.model.getValue(0, t, []) for t in verts], float).reshape(-1, 3)
+        fxyz = xyz[lookup[ntags]]
         for axis in range(3):
-            col = vxyz[:, axis]
-            if col.max() - col.min() > tol:
+            col = fxyz[:, axis]
+            if col.max() - col.min() >= tol:
                 continue
             value = float(np.median(col))
             for bound in (lo[axis], hi[axis]):
                 if abs(value - bound) < tol:
                     value = float(bound)
-            ntags, _, _ = gmsh.model.mesh.getNodes(2, face, True, False)
-            snaps.append((np.asarray(ntags, np.int64), axis, value))
+            snaps.append((ntags, axis, value))
     return snaps
+
+
+def _edge_pairs(tri: np.ndarray, n: int):
+    """Directed edges of a closed triangulation paired by undirected edge.
+
+    Returns ``(start, e1, e2, owner)``: ``start[e]`` is the first vertex of directed edge ``e``
+    (edge ``3t + k`` runs from ``tri[t, k]`` to ``tri[t, (k+1) % 3]``), ``e1[i], e2[i]`` the two
+    directed edges of undirected edge ``i``, ``owner[e]`` the triangle of edge ``e``.
+
+    Raises:
+        MeshingError: an edge is not shared by exactly two triangles.
+    """
+    a = tri[:, [0, 1, 2]].ravel()
+    b = tri[:, [1, 2, 0]].ravel()
+    owner = np.repeat(np.arange(tri.shape[0]), 3)
+    key = np.minimum(a, b) * n + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    counts = np.unique(key[order], return_counts=True)[1]
+    if np.any(counts != 2):
+        raise MeshingError(f"surface triangulation is not a closed 2-manifold: {int(np.sum(counts != 2))} "
+                           "edges are not shared by exactly two triangles")
+    return a, order[0::2], order[1::2], owner
 
 
 def _orient_outward(nodes: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -219,18 +257,7 @@ def _orient_outward(nodes: np.ndarray, tri: np.ndarray) -> np.ndarray:
     from scipy.sparse.csgraph import breadth_first_order, connected_components
 
     k = tri.shape[0]
-    s = nodes.shape[0]
-    a = tri[:, [0, 1, 2]].ravel()
-    b = tri[:, [1, 2, 0]].ravel()
-    owner = np.repeat(np.arange(k), 3)
-    key = np.minimum(a, b) * s + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    counts = np.unique(skey, return_counts=True)[1]
-    if np.any(counts != 2):
-        raise MeshingError(f"surface triangulation is not a closed 2-manifold: {int(np.sum(counts != 2))} "
-                           "edges are not shared by exactly two triangles")
-    e1, e2 = order[0::2], order[1::2]
+    a, e1, e2, owner = _edge_pairs(tri, nodes.shape[0])
     t1, t2 = owner[e1], owner[e2]
     same_dir = a[e1] == a[e2]  # same direction → the two triangles disagree
     adj = coo_matrix((np.ones(t1.size), (t1, t2)), shape=(k, k)).tocsr()
@@ -250,8 +277,8 @@ def _orient_outward(nodes: np.ndarray, tri: np.ndarray) -> np.ndarray:
     out = tri.copy()
     out[flip] = out[flip][:, [0, 2, 1]]
     # consistency check after flipping
-    a2 = out[:, [0, 1, 2]].ravel()
-    if np.any(a2[e1] == a2[e2]):
+    a2, f1, f2, _ = _edge_pairs(out, nodes.shape[0])
+    if np.any(a2[f1] == a2[f2]):
         raise MeshingError("surface triangulation is not orientable")
     x = nodes - 0.5 * (nodes.min(axis=0) + nodes.max(axis=0))
     vol = np.einsum("ij,ij->i", x[out[:, 0]], np.cross(x[out[:, 1]], x[out[:, 2]])) / 6.0
@@ -288,13 +315,14 @@ def build_surface_mesh(shape, spacing: float) -> SurfaceMesh:
         shape.add_to_occ(gmsh.model.occ)
         gmsh.model.occ.synchronize()
         _set_surface_options(gmsh, spacing)
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh, 2, "surface mesh")
         tags, xyz, tri_tags = _raw_surface(gmsh)
-        snaps = _plane_snaps(gmsh, shape, size)
+        snaps = _plane_snaps(gmsh, shape, size, tags, xyz)
     return _assemble_surface(tags, xyz, tri_tags, snaps, size, spacing)
 
 
 def _assemble_surface(tags, xyz, tri_tags, snaps, size, spacing) -> SurfaceMesh:
+    """Raw gmsh surface → SurfaceMesh: snap, drop unused/merge coincident nodes, sort, orient."""
     if tri_tags.size == 0:
         raise MeshingError("gmsh produced no surface triangles")
     lookup = np.full(int(tags.max()) + 1, -1, np.int64)
@@ -362,7 +390,11 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
 
     Returns:
         (T, 4) int64 positively oriented tets; node ids ``0..S-1`` are ``surface.nodes``,
-        ``S..S+P-1`` the interior points in the given order. Zero-volume tets removed.
+        ``S..S+P-1`` the interior points in the given order, rows in a canonical order
+        (independent of gmsh's element order). Zero-volume tets are removed (spec §1.6);
+        they arise where mirror-symmetric surface meshes meet at a box edge and make four
+        nodes exactly coplanar, so the two diagonals of such a flat quad then appear as
+        unmatched faces of the neighbouring tets (a zero-volume gap, harmless for LDPM).
 
     Raises:
         InputError: bad array shapes, non-finite or outside points.
@@ -407,12 +439,12 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
         if ptags:
             gmsh.model.mesh.embed(0, ptags, 3, vol)
         _set_surface_options(gmsh, spacing)
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh, 2, "surface mesh (pass 2)")
         gmsh.option.setNumber("Mesh.MeshSizeMin", _HUGE_SIZE)
         gmsh.option.setNumber("Mesh.MeshSizeMax", _HUGE_SIZE)
         gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-        gmsh.model.mesh.generate(3)
+        _generate(gmsh, 3, "constrained tetrahedralization")
         tags, xyz, _ = gmsh.model.mesh.getNodes(-1, -1, False, False)
         _, tri_tags = gmsh.model.mesh.getElementsByType(2)
         _, tet_tags = gmsh.model.mesh.getElementsByType(4)
@@ -474,7 +506,25 @@ def _clean_orient(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     tets = tets[ok].copy()
     neg = vol[ok] < 0.0
     tets[neg] = tets[neg][:, [0, 2, 1, 3]]
-    return np.ascontiguousarray(tets, np.int64)
+    return _canonical_tets(tets)
+
+
+def _canonical_tets(tets: np.ndarray) -> np.ndarray:
+    """Order-independent form: ids sorted ascending up to an even permutation, rows sorted.
+
+    Keeps each tet's orientation (an even permutation of its nodes), so the output does not
+    depend on the order in which gmsh reports the elements.
+    """
+    perm = np.argsort(tets, axis=1, kind="stable")
+    inversions = np.zeros(tets.shape[0], np.int64)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            inversions += perm[:, i] > perm[:, j]
+    out = np.take_along_axis(tets, perm, axis=1)
+    odd = (inversions % 2) == 1
+    out[odd] = out[odd][:, [0, 1, 3, 2]]
+    out = out[np.lexsort((out[:, 3], out[:, 2], out[:, 1], out[:, 0]))]
+    return np.ascontiguousarray(out, np.int64)
 
 
 def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -482,5 +532,3 @@ def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     x = np.asarray(nodes, float)[tets]
     return np.einsum("ij,ij->i", x[:, 1] - x[:, 0], np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0])) / 6.0
 
-
-_ = math  # math kept for callers extending tolerances
