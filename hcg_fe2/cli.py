@@ -153,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="prism, cylinder, notched_beam, dogbone, deep_beam or periodic (RVE)")
     g.add_argument("--size", nargs="*", default=None,
                    help="dimensions in mm (prism: lx ly lz; cylinder: D H; notched_beam: L T D [w a]; "
-                        "dogbone: W T L [neck shoulder]; deep_beam: L D W or B2|B8|B10|B11|B12|B13; periodic: L)")
+                        "dogbone: W T L [neck_width neck_length]; deep_beam: L D W or B2|B8|B10|B11|B12|B13; periodic: L)")
     g.add_argument("--seed", type=int, default=0, help="seed of the particle placement (recorded), >= 0")
     g.add_argument("--surface-spacing", type=float, default=None,
                    help="surface-node spacing in mm, within [d0, 2·d0] (default 1.5·d0)")

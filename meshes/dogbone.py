@@ -9,7 +9,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import main  # noqa: E402
 
 SHAPE = "dogbone"
-DEFAULT_SIZE = ["150", "50", "150", "60", "25"]
+DEFAULT_SIZE = ["150", "50", "150", "60", "10"]
 
 
 def build(mix="benchmark", seed=1, size=None):

@@ -17,10 +17,9 @@ Coordinate conventions (match the benchmark meshes of ``shared/data/ldpm-benchma
   ``y ∈ [0,thickness]``, ``z ∈ [0,depth]``; a notch of width ``notch_width`` centred at
   ``x = length/2`` rises from ``z = 0`` through the whole thickness; its straight part ends at
   ``z = notch_depth - notch_width/2`` and a semicircular tip reaches ``z = notch_depth``.
-* ``DogBone(width, thickness, length, neck_width, shoulder_length)``: ``x ∈ [0,width]``,
-  ``y ∈ [0,thickness]``, ``z ∈ [0,length]`` (load axis z); both sides of the neck are circular
-  arcs (axis y) through the shoulder corners ``z = shoulder_length`` and ``length -
-  shoulder_length`` and the neck edges at mid-length.
+* ``DogBone(width, thickness, length, neck_width, neck_length)``: ``x ∈ [0,width]``,
+  ``y ∈ [0,thickness]``, ``z ∈ [0,length]`` (load axis z); each side of the neck is two quarter
+  circles of radius (width − neck_width)/2 joined by a straight part of length neck_length.
 * ``DeepBeam(length, depth, width)``: plain-concrete box ``x ∈ [0,length]``, ``y ∈ [0,width]``,
   ``z ∈ [0,depth]`` with the outer geometry of the Kosa beams (``DEEP_BEAMS``).
 """
@@ -185,43 +184,43 @@ class NotchedBeam:
 
 @dataclass(frozen=True)
 class DogBone:
-    """Dog-bone tension specimen with circular-arc neck (see module docstring, mm)."""
+    """Dog-bone tension specimen (see module docstring, mm).
+
+    Each side of the neck is cut by a capsule of radius ``R = (width − neck_width)/2`` around the
+    segment ``x = 0`` (resp. ``x = width``), ``|z − length/2| ≤ neck_length/2``: two quarter circles
+    joined by a straight neck of length ``neck_length``. The defaults reproduce the benchmark
+    dog-bone of ``data/ldpm-benchmarks`` (R = 45 mm centred at z = 70 and 80, fitted to its
+    surface nodes to 3e-6 mm).
+    """
 
     width: float = 150.0
     thickness: float = 50.0
     length: float = 150.0
     neck_width: float = 60.0
-    shoulder_length: float = 25.0
+    neck_length: float = 10.0
     kind: str = field(default="dogbone", init=False)
     convex: bool = field(default=False, init=False)
 
     def __post_init__(self):
-        for name in ("width", "thickness", "length", "neck_width", "shoulder_length"):
+        for name in ("width", "thickness", "length", "neck_width"):
             require_positive(f"dogbone {name}", getattr(self, name), "mm")
+        if not self.neck_length >= 0:
+            raise InputError(f"dogbone neck_length = {self.neck_length} must be >= 0 mm")
         if not self.neck_width < self.width:
             raise InputError(f"dogbone neck_width = {self.neck_width} must be < width = {self.width} mm")
-        if not 2 * self.shoulder_length < self.length:
+        if self.fillet_radius() + self.neck_length / 2 >= self.length / 2:
             raise InputError(
-                f"dogbone shoulder_length = {self.shoulder_length} must be < length/2 = {self.length / 2} mm")
-        if (self.width - self.neck_width) / 2 > self.length / 2 - self.shoulder_length:
-            raise InputError(
-                f"dogbone neck inset (width - neck_width)/2 = {(self.width - self.neck_width) / 2} mm must be "
-                f"<= length/2 - shoulder_length = {self.length / 2 - self.shoulder_length} mm")
+                f"dogbone (width − neck_width)/2 + neck_length/2 = {self.fillet_radius() + self.neck_length / 2} mm "
+                f"must be < length/2 = {self.length / 2} mm (the shoulders need room)")
 
-    def arc(self) -> tuple[float, float]:
-        """Radius and centre offset of the left arc: centre ``(xc, length/2)`` (mm)."""
-        inset = (self.width - self.neck_width) / 2
-        half = self.length / 2 - self.shoulder_length
-        radius = (inset**2 + half**2) / (2 * inset)
-        return radius, inset - radius
+    def fillet_radius(self) -> float:
+        """Radius R of the neck fillets, mm."""
+        return (self.width - self.neck_width) / 2
 
     def volume(self) -> float:
-        radius, xc = self.arc()
-        half = self.length / 2 - self.shoulder_length
-        # area of the circular segment cut from one side: region x < xc + sqrt(R²-(z-zc)²), x > 0
-        theta = math.asin(half / radius)
-        segment = radius**2 * theta - half * (-xc)  # ∫(xc + sqrt(R²-s²)) ds over |s|<half
-        return (self.width * self.length - 2 * segment) * self.thickness
+        r = self.fillet_radius()
+        cut = 0.5 * math.pi * r * r + r * self.neck_length
+        return (self.width * self.length - 2 * cut) * self.thickness
 
     def bounds(self):
         return np.zeros(3), np.array([self.width, self.thickness, self.length], float)
@@ -230,16 +229,20 @@ class DogBone:
         return min(self.neck_width, self.thickness)
 
     def code(self):
-        radius, xc = self.arc()
-        return SHAPE_DOGBONE, np.array([self.width, self.thickness, self.length, radius, xc])
+        return SHAPE_DOGBONE, np.array([self.width, self.thickness, self.length, self.fillet_radius(),
+                                        self.neck_length])
 
     def add_to_occ(self, occ) -> int:
-        radius, xc = self.arc()
-        zc = self.length / 2
+        r = self.fillet_radius()
+        z0 = self.length / 2 - self.neck_length / 2
         box = occ.addBox(0, 0, 0, self.width, self.thickness, self.length)
-        left = occ.addCylinder(xc, 0, zc, 0, self.thickness, 0, radius)
-        right = occ.addCylinder(self.width - xc, 0, zc, 0, self.thickness, 0, radius)
-        out, _ = occ.cut([(3, box)], [(3, left), (3, right)])
+        tools = []
+        for x in (0.0, self.width):
+            tools.append((3, occ.addCylinder(x, 0, z0, 0, self.thickness, 0, r)))
+            tools.append((3, occ.addCylinder(x, 0, z0 + self.neck_length, 0, self.thickness, 0, r)))
+            if self.neck_length > 0:
+                tools.append((3, occ.addBox(x - r, 0, z0, 2 * r, self.thickness, self.neck_length)))
+        out, _ = occ.cut([(3, box)], tools)
         return out[0][1]
 
     def describe(self) -> dict:
@@ -255,7 +258,7 @@ def make_shape(kind: str, size=None):
     * ``prism``: ``lx ly lz``
     * ``cylinder``: ``diameter height``
     * ``notched_beam``: ``length thickness depth [notch_width notch_depth]``
-    * ``dogbone``: ``width thickness length [neck_width shoulder_length]``
+    * ``dogbone``: ``width thickness length [neck_width neck_length]``
     * ``deep_beam``: ``length depth width``, or a Kosa beam name via :data:`DEEP_BEAMS`
     """
     kind = kind.replace("-", "_")
@@ -326,11 +329,13 @@ def signed_distance(code, params, x, y, z):
         dtip = math.sqrt((x - cx) ** 2 + (z - straight) ** 2) - r
         return max(d, -min(dslot, dtip))
     if code == SHAPE_DOGBONE:
-        width, thickness, length, radius, xc = params[0], params[1], params[2], params[3], params[4]
+        width, thickness, length, radius, neck = params[0], params[1], params[2], params[3], params[4]
         d = _box_sdf(x, y, z, 0.0, 0.0, 0.0, width, thickness, length)
-        zc = 0.5 * length
-        dl = math.sqrt((x - xc) ** 2 + (z - zc) ** 2) - radius
-        dr = math.sqrt((x - (width - xc)) ** 2 + (z - zc) ** 2) - radius
+        # distance in the x-z plane to the capsule axes (segments x = 0 and x = width)
+        z0 = 0.5 * (length - neck)
+        dz = max(z0 - z, max(z - (z0 + neck), 0.0))
+        dl = math.sqrt(x * x + dz * dz) - radius
+        dr = math.sqrt((x - width) ** 2 + dz * dz) - radius
         return max(d, max(-dl, -dr))
     return 1e30
 
