@@ -95,7 +95,7 @@ def _plot_grading(spec, mix, path: Path) -> None:
     ax.plot(d, v, label=f"placed particles (n = {d.size})")
     ax.plot(grid, fuller, "--", label=f"Fuller curve, nF = {nf}")
     ax.set_xlabel("diameter d [mm]")
-    ax.set_ylabel("volume fraction finer than d (simulated range)")
+    ax.set_ylabel("volume fraction finer than d")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -21,7 +21,7 @@ if [ ! -x .venv/bin/python ]; then
   echo "[setup] creating .venv (system site packages)"
   /usr/bin/python3 -m venv --system-site-packages .venv
 fi
-if ! .venv/bin/python -c "import hcg_fe2" 2>/dev/null || [ pyproject.toml -nt .venv/.hcg_fe2_installed ]; then
+if ! .venv/bin/python -c "import sys, hcg_fe2; sys.exit(getattr(hcg_fe2, '__file__', None) is None)" 2>/dev/null || [ pyproject.toml -nt .venv/.hcg_fe2_installed ]; then
   echo "[setup] pip install -e . (no dependency resolution: Debian provides numpy/scipy/numba/h5py)"
   .venv/bin/pip install --quiet --no-build-isolation --no-deps -e .
   touch .venv/.hcg_fe2_installed
