@@ -32,7 +32,7 @@ def main(argv=None):
     mix = get_mix("benchmark")
     # warm-up: compile the Numba kernels once so the timings show run time, not compile time
     t0 = time.perf_counter()
-    generate_specimen(mix, Prism(40, 40, 40), 0)
+    generate_specimen(mix, Prism(60, 60, 60), 0)
     print(f"warm-up (Numba compilation / cache load): {time.perf_counter() - t0:.2f} s")
     per_particle_volume = Prism(100, 100, 200).volume() / 1466.0
     cases = [("prism 100x100x200", Prism(100, 100, 200))]

@@ -70,6 +70,7 @@ class LocalPart:
         tet_volume: (n_cells,) reference tet volumes, mm³.
         facets: the facets of the owned cells (:class:`LocalFacets`).
         n_nodes_global, n_tets_global: specimen sizes.
+        density: density the masses were computed with, t/mm³.
     """
 
     comm: object
@@ -87,6 +88,7 @@ class LocalPart:
     facets: LocalFacets
     n_nodes_global: int
     n_tets_global: int
+    density: float = 0.0
 
     @property
     def n_local_nodes(self) -> int:
@@ -138,12 +140,12 @@ def distribute_specimen(specimen, comm) -> LocalPart:
     if rank == 0:
         cells = np.ascontiguousarray(specimen.tets, dtype=np.int64)
         x = np.ascontiguousarray(specimen.nodes, dtype=np.float64)
-        sizes = (specimen.n_nodes, specimen.n_tets)
+        sizes = (specimen.n_nodes, specimen.n_tets, float(specimen.density))
     else:
         cells = np.zeros((0, 4), dtype=np.int64)
         x = np.zeros((0, 3), dtype=np.float64)
         sizes = None
-    n_nodes_global, n_tets_global = comm.bcast(sizes, root=0)
+    n_nodes_global, n_tets_global, density = comm.bcast(sizes, root=0)
     domain = ufl.Mesh(ufl.VectorElement("Lagrange", ufl.tetrahedron, 1))
     msh = mesh.create_mesh(comm, cells, x, domain, ghost_mode=mesh.GhostMode.none)
     space = fem.VectorFunctionSpace(msh, ("CG", 1), dim=6)
@@ -187,7 +189,8 @@ def distribute_specimen(specimen, comm) -> LocalPart:
                      x0=data["x0"], diameters=data["diameters"], mass=data["mass"],
                      rotational_inertia=data["rotational_inertia"], tet_original=tet_original,
                      tets_local=tets_local, tet_volume=data["tet_volume"], facets=facets,
-                     n_nodes_global=int(n_nodes_global), n_tets_global=int(n_tets_global))
+                     n_nodes_global=int(n_nodes_global), n_tets_global=int(n_tets_global),
+                     density=float(density))
 
 
 def _payload(specimen, tet_ids, node_ids) -> dict:
