@@ -3,10 +3,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$PWD/.cache/numba}" XDG_CACHE_HOME="${XDG_CACHE_HOME:-$PWD/.cache}"
+# Numba's on-disk cache does not track calls into other modules (a kernel that inlines
+# shapes.signed_distance keeps the old machine code when only shapes.py changes): key the cache
+# folder on the source tree so an edit never runs stale compiled code.
+src_hash=$(cat $(find hcg_fe2 -name '*.py' | sort) | sha1sum | cut -c1-12)
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$PWD/.cache/numba-$src_hash}" XDG_CACHE_HOME="${XDG_CACHE_HOME:-$PWD/.cache}"
 export MPLBACKEND=Agg
 PY=.venv/bin/python
-$PY -m pytest -q -m "not mpi" tests "$@"
+$PY -m pytest -q tests "$@"
 if ls tests/test_*mpi*.py >/dev/null 2>&1; then
-  mpirun --allow-run-as-root --oversubscribe -n 2 $PY -m mpi4py -m pytest -q -m mpi tests
+  mpirun --allow-run-as-root --oversubscribe -n 2 $PY -m mpi4py -m pytest -q --color=no -m mpi tests
 fi
