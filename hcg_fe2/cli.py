@@ -140,6 +140,42 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    from mpi4py import MPI
+
+    from hcg_fe2.discrete.run import resolve_config, run
+
+    comm = MPI.COMM_WORLD
+    if args.restart:
+        outdir = Path(args.restart)
+        saved = outdir / "config.resolved.json"
+        if args.config is None:
+            if not saved.is_file():
+                raise InputError(f"--restart {args.restart!r}: {saved} not found (not an hcg-fe2 run folder)")
+            cfg = resolve_config(config=json.loads(saved.read_text()), overrides=args.set)
+        else:
+            cfg = resolve_config(args.config, args.set)
+        if not (outdir / "checkpoint" / "manifest.json").is_file():
+            raise InputError(f"--restart {args.restart!r}: no checkpoint in {outdir}/checkpoint")
+    else:
+        if args.config is None or args.outdir is None:
+            raise InputError("hcg-fe2 run needs CONFIG.toml and --outdir DIR (or --restart DIR)")
+        outdir = Path(args.outdir)
+        cfg = resolve_config(args.config, args.set)
+        if comm.rank == 0:
+            from hcg_fe2.io.atomic import atomic_open
+
+            outdir.mkdir(parents=True, exist_ok=True)
+            with atomic_open(outdir / "config.resolved.json", "w") as fh:
+                json.dump(cfg, fh, indent=2)
+    summary = run(cfg, outdir, comm, restart=bool(args.restart), max_steps=args.max_steps)
+    if comm.rank == 0:
+        print(f"steps: {summary.steps}\ntime: {summary.time:.6e} s (Δt = {summary.time_step:.4e} s)\n"
+              f"energy error: {summary.energy_error:.3e}\nwall time: {summary.wall_time:.1f} s\n"
+              f"outputs: {summary.outdir}/history.csv, run.json, load_displacement.png, fields.xdmf, facets.pvd")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hcg-fe2", description="Multiscale LDPM for concrete (mm, N, MPa, s, t).")
     p.add_argument("--version", action="version", version=f"hcg_fe2 {__version__}")
@@ -169,6 +205,15 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--vtk", default=None, help="also write VTU files into this folder")
     w.set_defaults(func=_cmd_import)
 
+    r = sub.add_parser("run", help="run a discrete LDPM test from a TOML configuration (mpirun-able)")
+    r.add_argument("config", nargs="?", default=None, help="run configuration (TOML, schema in README)")
+    r.add_argument("--outdir", default=None, help="output folder")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a configuration entry, e.g. --set solver.duration=0.001 (repeatable)")
+    r.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
+    r.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (testing)")
+    r.set_defaults(func=_cmd_run)
+
     i = sub.add_parser("info", help="print the summary of a specimen HDF5 file")
     i.add_argument("file")
     i.set_defaults(func=_cmd_info)
@@ -185,7 +230,12 @@ def main(argv=None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    setup_logging(args.log_level)
+    comm = None
+    if args.command == "run":
+        from mpi4py import MPI
+
+        comm = MPI.COMM_WORLD
+    setup_logging(args.log_level if args.command != "run" or args.log_level != "WARNING" else "INFO", comm)
     try:
         return int(args.func(args) or 0)
     except InputError as err:

@@ -29,4 +29,6 @@ def setup_logging(level: str = "INFO", comm=None) -> logging.Logger:
     logger.addHandler(handler)
     logger.setLevel(getattr(logging, str(level).upper(), logging.INFO))
     logger.propagate = False
+    # libraries that call logging.basicConfig (FFCx JIT builds) would print INFO lines on every rank
+    logging.getLogger().setLevel(logging.WARNING)
     return logger

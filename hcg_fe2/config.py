@@ -1,0 +1,91 @@
+# SPDX-License-Identifier: MIT
+"""TOML run configurations: loading, ``--set key=value`` overrides and strict schema checks.
+
+Owns the generic mechanics of configuration files shared by ``hcg-fe2 run``, ``rve`` and
+``fe2``: a schema is a nested dict of allowed keys (``None`` = any value, a dict = a table with
+its own keys, ``[dict]`` = an array of tables). Unknown keys are refused with the list of allowed
+ones, before any work. Does not own what the entries mean (each runner does).
+"""
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+from hcg_fe2.errors import InputError
+
+ANY = None
+
+
+def load_toml(path) -> dict:
+    """Read a TOML file; InputError naming the file on a missing file or a syntax error."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"configuration file {str(path)!r} does not exist")
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"configuration file {str(path)!r}: {err}") from None
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(config: dict, overrides) -> dict:
+    """Apply ``key.sub=value`` overrides (value parsed as a TOML literal, else a string).
+
+    ``bc.1.uz.velocity=-10`` addresses the second ``[[bc]]`` table. Returns a new dict.
+    """
+    out = copy.deepcopy(config)
+    for item in overrides or []:
+        if "=" not in item:
+            raise InputError(f"--set {item!r} must have the form key=value (e.g. solver.duration=0.01)")
+        key, text = item.split("=", 1)
+        parts = key.strip().split(".")
+        node = out
+        for i, part in enumerate(parts[:-1]):
+            if isinstance(node, list):
+                try:
+                    node = node[int(part)]
+                except (ValueError, IndexError):
+                    raise InputError(f"--set {item!r}: {'.'.join(parts[:i + 1])} is not an index of a list") from None
+            else:
+                node = node.setdefault(part, {})
+            if not isinstance(node, (dict, list)):
+                raise InputError(f"--set {item!r}: {'.'.join(parts[:i + 1])} is not a table")
+        last = parts[-1]
+        if isinstance(node, list):
+            raise InputError(f"--set {item!r}: cannot replace a whole list entry")
+        node[last] = _parse_value(text.strip())
+    return out
+
+
+def check_schema(config, schema, where: str = "") -> None:
+    """Refuse unknown keys (recursively), naming the key, its place and the allowed keys."""
+    if schema is ANY:
+        return
+    if isinstance(schema, list):
+        if not isinstance(config, list):
+            raise InputError(f"{where or 'configuration'} must be an array of tables ([[{where}]])")
+        for i, item in enumerate(config):
+            check_schema(item, schema[0], f"{where}[{i}]")
+        return
+    if not isinstance(config, dict):
+        raise InputError(f"{where or 'configuration'} must be a table")
+    for key, value in config.items():
+        if key not in schema:
+            allowed = ", ".join(sorted(schema))
+            raise InputError(f"unknown key {key!r} in {where or 'the configuration'}; allowed: {allowed}")
+        check_schema(value, schema[key], f"{where}.{key}" if where else key)
+
+
+def require(config: dict, key: str, where: str):
+    """Value of a required key, or InputError naming it."""
+    if key not in config:
+        raise InputError(f"missing {key!r} in {where}")
+    return config[key]

@@ -1,0 +1,519 @@
+# SPDX-License-Identifier: MIT
+"""``hcg-fe2 run CONFIG.toml``: a discrete LDPM test as a user runs it (config → outputs).
+
+Owns the TOML schema of discrete runs (documented in README.md, "Discrete runs"), the run loop
+with progress reports, checkpoints and restart, and the output files: ``history.csv``,
+``run.json``, ``fields.xdmf`` (nodal displacements and rotations, P1), ``facets/*.vtu`` +
+``facets.pvd`` (crack opening, damage) and ``load_displacement.png``. All files are written by
+rank 0 (or collectively for XDMF) and atomically where they are replaced.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import os
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.errors import InputError
+
+log = logging.getLogger(__name__)
+
+DOF_KEYS = ("ux", "uy", "uz", "rx", "ry", "rz")
+_SET_SCHEMA = {"plane": ANY, "value": ANY, "tolerance": ANY, "box": ANY, "cylinder_surface": ANY,
+               "nearest": ANY, "nodes": ANY, "surface": ANY, "all": ANY, "surface_only": ANY}
+SCHEMA = {
+    "title": ANY,
+    "specimen": {"file": ANY, "workbench": ANY, "d0": ANY, "density": ANY,
+                 "generate": {"mix": ANY, "shape": ANY, "size": ANY, "seed": ANY, "surface_spacing": ANY}},
+    "material": ANY,  # preset + FacetMaterial fields, checked by FacetMaterial
+    "solver": {"duration": ANY, "time_step": ANY, "time_step_factor": ANY, "damping": ANY,
+               "mass_scaling": ANY},
+    "sets": ANY,  # {name: node-set table}, checked per set below
+    "bc": [{"set": ANY, **{k: ANY for k in DOF_KEYS}}],
+    "load": [{"set": ANY, **{k: ANY for k in DOF_KEYS}}],
+    "output": {"every": ANY, "fields_every": ANY, "checkpoint_every": ANY, "progress_every": ANY,
+               "facets": ANY, "xdmf": ANY,
+               "plot": {"x": ANY, "y": ANY, "x_scale": ANY, "y_scale": ANY, "x_label": ANY, "y_label": ANY}},
+}
+
+
+@dataclass
+class RunSummary:
+    """What a finished run reports."""
+
+    outdir: Path
+    steps: int
+    time: float
+    time_step: float
+    wall_time: float
+    energy_error: float
+    history_rows: int
+
+
+# ----------------------------------------------------------------------------------------------
+# configuration
+# ----------------------------------------------------------------------------------------------
+
+def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
+    """Load, override and validate a run configuration (no heavy work). Returns the dict."""
+    cfg = load_toml(path) if config is None else config
+    cfg = apply_overrides(cfg, overrides)
+    check_schema(cfg, SCHEMA)
+    for key in ("specimen", "material", "solver", "sets", "bc"):
+        if key not in cfg:
+            raise InputError(f"missing [{key}] in the run configuration"
+                             + (" (boundary conditions: at least one [[bc]] table)" if key == "bc" else ""))
+    if not cfg["bc"]:
+        raise InputError("missing boundary conditions: at least one [[bc]] table is required")
+    spec = cfg["specimen"]
+    sources = [k for k in ("file", "workbench", "generate") if k in spec]
+    if len(sources) != 1:
+        raise InputError("[specimen] needs exactly one of file (HDF5), workbench (prefix) or [specimen.generate]")
+    if "file" in spec and not Path(spec["file"]).is_file():
+        raise InputError(f"specimen.file = {spec['file']!r} does not exist")
+    if "workbench" in spec:
+        from hcg_fe2.geometry.workbench import workbench_files
+
+        workbench_files(spec["workbench"])  # raises on a missing file
+    _material(cfg)  # validates preset and fields
+    solver = cfg["solver"]
+    if "duration" not in solver:
+        raise InputError("missing solver.duration (s)")
+    if not float(solver["duration"]) > 0:
+        raise InputError(f"solver.duration = {solver['duration']!r} must be > 0 s")
+    factor = float(solver.get("time_step_factor", 0.9))
+    if not 0.0 < factor <= 1.0:
+        raise InputError(f"solver.time_step_factor = {factor!r} must lie in (0, 1]")
+    if "time_step" in solver and not float(solver["time_step"]) > 0:
+        raise InputError(f"solver.time_step = {solver['time_step']!r} must be > 0 s")
+    if not float(solver.get("damping", 0.0)) >= 0:
+        raise InputError(f"solver.damping = {solver['damping']!r} must be >= 0 1/s")
+    if not float(solver.get("mass_scaling", 1.0)) >= 1.0:
+        raise InputError(f"solver.mass_scaling = {solver['mass_scaling']!r} must be >= 1")
+    sets = cfg["sets"]
+    if not isinstance(sets, dict) or not sets:
+        raise InputError("[sets] must define at least one node set, e.g. [sets.bottom] plane = 'z', value = 0")
+    for name, s in sets.items():
+        check_schema(s, _SET_SCHEMA, f"sets.{name}")
+    for kind in ("bc", "load"):
+        for i, item in enumerate(cfg.get(kind, [])):
+            if "set" not in item:
+                raise InputError(f"{kind}[{i}] needs a 'set' (one of: {', '.join(sets)})")
+            if item["set"] not in sets:
+                raise InputError(f"{kind}[{i}].set = {item['set']!r} is not defined in [sets]; "
+                                 f"defined: {', '.join(sets)}")
+            if not any(k in item for k in DOF_KEYS):
+                raise InputError(f"{kind}[{i}] prescribes no DOF; use some of {', '.join(DOF_KEYS)}")
+            from hcg_fe2.discrete.boundary import parse_dofs
+
+            parse_dofs({k: v for k, v in item.items() if k != "set"}, f"{kind}[{i}]")
+    out = cfg.setdefault("output", {})
+    for key in ("every", "fields_every", "checkpoint_every", "progress_every"):
+        if key in out and not (isinstance(out[key], int) and out[key] >= 0):
+            raise InputError(f"output.{key} = {out[key]!r} must be an integer number of steps >= 0")
+    return cfg
+
+
+def _material(cfg):
+    from hcg_fe2.ldpm.material import FacetMaterial, get_material
+
+    m = dict(cfg["material"])
+    preset = m.pop("preset", None)
+    base = get_material(preset) if preset is not None else None
+    if base is None:
+        return FacetMaterial.from_dict(m)
+    return base.replace(**m) if m else base
+
+
+def _load_specimen(cfg, comm):
+    """The specimen on rank 0 (None elsewhere)."""
+    if comm.rank != 0:
+        return None
+    spec = cfg["specimen"]
+    if "file" in spec:
+        from hcg_fe2.io.hdf5 import load_specimen
+
+        return load_specimen(spec["file"])
+    if "workbench" in spec:
+        from hcg_fe2.geometry.workbench import import_workbench
+
+        kw = {"density": float(spec["density"])} if "density" in spec else {}
+        return import_workbench(spec["workbench"], d0=spec.get("d0"), **kw)
+    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.geometry.shapes import make_shape
+    from hcg_fe2.geometry.specimen import generate_specimen
+
+    g = spec["generate"]
+    return generate_specimen(get_mix(g.get("mix", "benchmark")), make_shape(g.get("shape", "prism"), g.get("size")),
+                             int(g.get("seed", 0)), surface_spacing=g.get("surface_spacing"))
+
+
+# ----------------------------------------------------------------------------------------------
+# the run
+# ----------------------------------------------------------------------------------------------
+
+class DiscreteRun:
+    """Set up a discrete run from a validated config (collective)."""
+
+    def __init__(self, cfg: dict, comm, outdir: Path):
+        from hcg_fe2.discrete.boundary import DofTable, PointLoad, Prescription, make_node_set, parse_dofs
+        from hcg_fe2.discrete.explicit import ExplicitSolver
+        from hcg_fe2.discrete.partition import distribute_specimen
+
+        self.cfg, self.comm, self.outdir = cfg, comm, Path(outdir)
+        self.material = _material(cfg)
+        t0 = time.perf_counter()
+        specimen = _load_specimen(cfg, comm)
+        self.specimen_info = comm.bcast(
+            {"source": specimen.source, "seed": specimen.seed, **specimen.summary()} if comm.rank == 0 else None)
+        self.part = distribute_specimen(specimen, comm)
+        del specimen
+        self.sets = {name: make_node_set(self.part, name, s) for name, s in cfg["sets"].items()}
+        prescriptions = [Prescription(self.sets[b["set"]], parse_dofs({k: v for k, v in b.items() if k != "set"},
+                                                                       f"bc {b['set']}")) for b in cfg["bc"]]
+        loads = [PointLoad(self.sets[b["set"]], parse_dofs({k: v for k, v in b.items() if k != "set"},
+                                                           f"load {b['set']}")) for b in cfg.get("load", [])]
+        dofs = DofTable(self.part, prescriptions, loads)
+        solver = cfg["solver"]
+        self.solver = ExplicitSolver(
+            self.part, self.material, dofs, self.sets, time_step=solver.get("time_step"),
+            time_step_factor=float(solver.get("time_step_factor", 0.9)), damping=float(solver.get("damping", 0.0)),
+            density_scaling=float(solver.get("mass_scaling", 1.0)))
+        self.setup_time = time.perf_counter() - t0
+        self.duration = float(solver["duration"])
+        self.n_steps = int(np.ceil(self.duration / self.solver.dt - 1e-9))
+        out = cfg.get("output", {})
+        self.every = int(out.get("every", max(1, self.n_steps // 500)))
+        self.fields_every = int(out.get("fields_every", 0))
+        self.checkpoint_every = int(out.get("checkpoint_every", 0))
+        self.progress_every = int(out.get("progress_every", max(1, self.n_steps // 20)))
+        self.columns = ["time_s"]
+        for name in self.sets:
+            self.columns += [f"{name}.{k}" + ("_mm" if k[0] == "u" else "_rad") for k in DOF_KEYS]
+            self.columns += [f"{name}.{k}" for k in ("Fx_N", "Fy_N", "Fz_N", "Mx_Nmm", "My_Nmm", "Mz_Nmm")]
+        self.columns += ["external_work_Nmm", "internal_work_Nmm", "kinetic_energy_Nmm", "damping_work_Nmm",
+                         "dissipated_energy_Nmm", "energy_error"]
+        self.rows: list = []
+
+    # ------------------------------------------------------------------ history
+    def record(self) -> list:
+        s = self.solver
+        row = [s.report_time]
+        for name in self.sets:
+            row += list(s.set_displacement(name)) + list(s.set_reactions(name))
+        e = s.energies()
+        row += [e.external_work, e.internal_work, e.kinetic, e.damping_work, e.dissipated, e.balance_error]
+        self.rows.append(row)
+        return row
+
+    def write_history(self) -> None:
+        if self.comm.rank != 0:
+            return
+        from hcg_fe2.io.atomic import atomic_open
+
+        with atomic_open(self.outdir / "history.csv", "w", newline="") as fh:
+            fh.write("# hcg_fe2 discrete run history; units: s, mm, rad, N, N·mm; reactions = forces of the "
+                     "supports on the specimen, set displacements = mean over the set\n")
+            w = csv.writer(fh)
+            w.writerow(self.columns)
+            for r in self.rows:
+                w.writerow([f"{v:.12e}" for v in r])
+
+    # ------------------------------------------------------------------ checkpoint
+    def _checkpoint_dir(self) -> Path:
+        return self.outdir / "checkpoint"
+
+    _NODE_ARRAYS = ("u", "theta", "velocity", "f_int", "_previous_external", "_previous_q")
+    _STATE_FIELDS = ("strain", "stress", "max_normal_strain", "max_shear_strain", "internal_work",
+                     "dissipated_energy", "crack_opening")
+
+    def save_checkpoint(self) -> None:
+        """Write the solver state in specimen (global) ordering: one file, any number of ranks.
+
+        Nodal arrays are indexed by specimen node id, facet states by specimen facet row, and the
+        rank-local energy sums are reduced, so a restart may use another partition (or another
+        number of ranks); the continued history then equals the uninterrupted one to round-off
+        (bitwise when the partition is the same).
+        """
+        from mpi4py import MPI
+
+        from hcg_fe2.io.atomic import atomic_open, atomic_path
+
+        s, part, comm = self.solver, self.part, self.comm
+        own = slice(0, part.n_owned_nodes)
+        nodes = {name: getattr(s, name)[own] for name in self._NODE_ARRAYS}
+        nodes["snapshot_q"] = s._snapshot.q[own]
+        nodes["snapshot_reaction"] = s._snapshot.reaction[own]
+        facets = {name: getattr(s.state, name) for name in self._STATE_FIELDS}
+        sums = comm.allreduce(np.array([s._local_external, s._local_damping, s._snapshot.external,
+                                        s._snapshot.damping, s._snapshot.kinetic, s._snapshot.internal,
+                                        s._snapshot.dissipated]), op=MPI.SUM)
+        gathered = comm.gather((part.node_original[own], nodes, part.facets.global_row, facets), root=0)
+        if comm.rank == 0:
+            ids = np.concatenate([g[0] for g in gathered])
+            rows = np.concatenate([g[2] for g in gathered])
+            out = {}
+            for name in nodes:
+                first = gathered[0][1][name]
+                arr = np.zeros((part.n_nodes_global,) + first.shape[1:])
+                arr[ids] = np.concatenate([g[1][name] for g in gathered])
+                out[f"node_{name}"] = arr
+            for name in facets:
+                first = gathered[0][3][name]
+                arr = np.zeros((12 * part.n_tets_global,) + first.shape[1:])
+                arr[rows] = np.concatenate([g[3][name] for g in gathered])
+                out[f"facet_{name}"] = arr
+            out["sums"] = sums
+            out["scalars"] = np.array([s.time, s.step_count, s.dt, s._snapshot.time])
+            d = self._checkpoint_dir()
+            d.mkdir(parents=True, exist_ok=True)
+            with atomic_path(d / "state.npz") as tmp:
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, **out)
+            with atomic_open(d / "manifest.json", "w") as fh:
+                json.dump({"step": s.step_count, "time": s.time, "ranks": comm.size,
+                           "history_rows": len(self.rows), "rows": self.rows}, fh)
+        comm.barrier()
+
+    def load_checkpoint(self) -> None:
+        """Restore the state written by :meth:`save_checkpoint` (any partition)."""
+        from hcg_fe2.discrete.explicit import _Snapshot
+
+        d = self._checkpoint_dir()
+        manifest = self.comm.bcast(json.loads((d / "manifest.json").read_text()) if self.comm.rank == 0 else None)
+        z = np.load(d / "state.npz")
+        s, part = self.solver, self.part
+        if z["node_u"].shape[0] != part.n_nodes_global or z["facet_stress"].shape[0] != 12 * part.n_tets_global:
+            raise InputError(f"checkpoint in {d} does not match this specimen (node/facet counts differ)")
+        sc = z["scalars"]
+        if float(sc[2]) != s.dt:
+            raise InputError(f"checkpoint time step {sc[2]} s differs from this run's {s.dt} s; keep the same config")
+        ids, rows = part.node_original, part.facets.global_row
+        for name in self._NODE_ARRAYS:
+            values = z[f"node_{name}"][ids]
+            if name in ("u", "theta"):
+                getattr(s, name)[:] = values
+            else:
+                setattr(s, name, values.copy())
+        for name in self._STATE_FIELDS:
+            np.copyto(getattr(s.state, name), z[f"facet_{name}"][rows])
+        sums = z["sums"] if self.comm.rank == 0 else np.zeros(7)
+        s.time, s.step_count = float(sc[0]), int(sc[1])
+        s._local_external, s._local_damping = float(sums[0]), float(sums[1])
+        s._snapshot = _Snapshot(time=float(sc[3]), external=float(sums[2]), damping=float(sums[3]),
+                                kinetic=float(sums[4]), internal=float(sums[5]), dissipated=float(sums[6]),
+                                q=z["node_snapshot_q"][ids].copy(), reaction=z["node_snapshot_reaction"][ids].copy())
+        # snapshot energies are global sums held by rank 0; the facet-based ones are recomputed
+        # locally at the next step, so only rank 0 carries the (already reduced) values
+        self.rows = [list(r) for r in manifest["rows"]]
+
+    # ------------------------------------------------------------------ fields
+    def open_fields(self):
+        out = self.cfg.get("output", {})
+        self._xdmf = None
+        if self.fields_every and out.get("xdmf", True):
+            from dolfinx import fem
+            from dolfinx.io import XDMFFile
+
+            self._v3 = fem.VectorFunctionSpace(self.part.mesh, ("CG", 1))
+            if not np.array_equal(self._v3.dofmap.list.array, self.part.space.dofmap.list.array):
+                raise RuntimeError("P1 dof layouts differ between the 3- and 6-component spaces")
+            self._u3 = fem.Function(self._v3, name="displacement_mm")
+            self._t3 = fem.Function(self._v3, name="rotation_rad")
+            self._xdmf = XDMFFile(self.comm, str(self.outdir / "fields.xdmf"), "w")
+            self._xdmf.write_mesh(self.part.mesh)
+        self._facet_frames: list = []
+
+    def write_fields(self) -> None:
+        s = self.solver
+        if self._xdmf is not None:
+            n = self._u3.x.array.size // 3
+            self._u3.x.array[:] = s._snapshot.q[:n, :3].reshape(-1)
+            self._t3.x.array[:] = s._snapshot.q[:n, 3:].reshape(-1)
+            self._xdmf.write_function(self._u3, s.report_time)
+            self._xdmf.write_function(self._t3, s.report_time)
+        if self.cfg.get("output", {}).get("facets", True):
+            self._write_facets()
+
+    def _write_facets(self) -> None:
+        from hcg_fe2.io.atomic import atomic_open
+        from hcg_fe2.io.vtk import write_facets_vtu
+
+        s, f = self.solver, self.part.facets
+        st = s.state
+        m = self.material
+        e0, alpha = m.normal_modulus, m.shear_normal_coupling
+        eps_eff = np.sqrt(st.strain[:, 0] ** 2 + alpha * (st.strain[:, 1] ** 2 + st.strain[:, 2] ** 2))
+        sig_eff = np.sqrt(st.stress[:, 0] ** 2 + (st.stress[:, 1] ** 2 + st.stress[:, 2] ** 2) / alpha)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            damage = np.where(eps_eff > 1e-14, np.clip(1.0 - sig_eff / (e0 * eps_eff), 0.0, 1.0), 0.0)
+        parts = self.comm.gather((f.global_row, f.vertices, st.crack_opening, damage, st.stress,
+                                  st.dissipated_energy), root=0)
+        if self.comm.rank != 0:
+            return
+        rows = np.concatenate([p[0] for p in parts])
+        order = np.argsort(rows)
+        cat = [np.concatenate([p[k] for p in parts])[order] for k in range(1, 6)]
+        k = len(self._facet_frames)
+        d = self.outdir / "facets"
+        d.mkdir(parents=True, exist_ok=True)
+        name = f"facets_{k:05d}.vtu"
+        write_facets_vtu(d / name, cat[0], {"crack_opening_mm": cat[1], "damage": cat[2], "stress_MPa": cat[3],
+                                            "dissipated_energy_Nmm": cat[4]})
+        self._facet_frames.append((s.report_time, f"facets/{name}"))
+        with atomic_open(self.outdir / "facets.pvd", "w") as fh:
+            fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
+            for t, fn in self._facet_frames:
+                fh.write(f'<DataSet timestep="{t:.9e}" file="{fn}"/>\n')
+            fh.write("</Collection>\n</VTKFile>\n")
+
+    def close_fields(self) -> None:
+        if getattr(self, "_xdmf", None) is not None:
+            self._xdmf.close()
+
+    # ------------------------------------------------------------------ plot / run.json
+    def plot(self) -> None:
+        if self.comm.rank != 0 or not self.rows:
+            return
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        spec = self.cfg.get("output", {}).get("plot", {})
+        xkey, ykey = spec.get("x"), spec.get("y")
+        if xkey is None or ykey is None:
+            xkey, ykey = self._default_plot_keys()
+        data = np.array(self.rows)
+        cols = {c: i for i, c in enumerate(self.columns)}
+        for key in (xkey, ykey):
+            if key not in cols:
+                raise InputError(f"output.plot key {key!r} is not a history column; columns: {', '.join(self.columns)}")
+        x = data[:, cols[xkey]] * float(spec.get("x_scale", 1.0))
+        y = data[:, cols[ykey]] * float(spec.get("y_scale", 1.0))
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        ax.plot(x, y)
+        ax.set_xlabel(spec.get("x_label", xkey))
+        ax.set_ylabel(spec.get("y_label", ykey))
+        ax.set_title(self.cfg.get("title", "hcg_fe2 discrete LDPM"))
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        tmp = self.outdir / ".load_displacement.tmp.png"
+        fig.savefig(tmp, dpi=120)
+        plt.close(fig)
+        os.replace(tmp, self.outdir / "load_displacement.png")
+
+    def _default_plot_keys(self):
+        for b in self.cfg["bc"]:
+            for k in DOF_KEYS:
+                if isinstance(b.get(k), dict):
+                    force = {"ux": "Fx_N", "uy": "Fy_N", "uz": "Fz_N", "rx": "Mx_Nmm", "ry": "My_Nmm", "rz": "Mz_Nmm"}[k]
+                    return f"{b['set']}.{k}_mm" if k[0] == "u" else f"{b['set']}.{k}_rad", f"{b['set']}.{force}"
+        name = next(iter(self.sets))
+        return "time_s", f"{name}.ux_mm"
+
+    def write_run_json(self, wall: float) -> None:
+        if self.comm.rank != 0:
+            return
+        import dolfinx
+        import numba
+
+        import hcg_fe2
+        from hcg_fe2.io.atomic import atomic_open
+
+        s = self.solver
+        info = {"config": self.cfg, "specimen": self.specimen_info, "material": self.material.to_dict(),
+                "ranks": self.comm.size, "time_step_s": s.dt, "stable_time_step_s": s.stable.dt_critical,
+                "stable_step_governing_node": s.stable.node, "steps": s.step_count, "time_s": s.time,
+                "wall_time_s": wall, "setup_time_s": self.setup_time,
+                "final_energy_error": self.rows[-1][-1] if self.rows else None,
+                "versions": {"hcg_fe2": hcg_fe2.__version__, "python": platform.python_version(),
+                             "numpy": np.__version__, "numba": numba.__version__, "dolfinx": dolfinx.__version__}}
+        with atomic_open(self.outdir / "run.json", "w") as fh:
+            json.dump(info, fh, indent=2, default=_json_default)
+
+
+def _json_default(obj):
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | None = None) -> RunSummary:
+    """Run a validated configuration (collective); ``restart`` continues from the checkpoint.
+
+    Args:
+        cfg: output of :func:`resolve_config`.
+        outdir: output folder (created).
+        comm: MPI communicator (default COMM_WORLD).
+        restart: continue from ``outdir/checkpoint``.
+        max_steps: stop after this many steps in total (testing of restarts), default: duration.
+    """
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    outdir = Path(outdir)
+    if comm.rank == 0:
+        outdir.mkdir(parents=True, exist_ok=True)
+    comm.barrier()
+    t_wall = time.perf_counter()
+    r = DiscreteRun(cfg, comm, outdir)
+    s = r.solver
+    if restart:
+        r.load_checkpoint()
+        log.info("restarted from step %d (t = %.6e s)", s.step_count, s.time)
+    log.info("%d ranks, %d facets, Δt = %.4e s (stable bound %.4e s), %d steps", comm.size,
+             comm.allreduce(r.part.facets.n_facets), s.dt, s.stable.dt_critical, r.n_steps)
+    r.open_fields()
+    last = r.n_steps if max_steps is None else min(r.n_steps, int(max_steps))
+    t_loop = time.perf_counter()
+    start_step = s.step_count
+    while s.step_count < last:
+        s.step()
+        k = s.step_count
+        if k % r.every == 0 or k == r.n_steps:
+            row = r.record()
+            if r.progress_every and (k % r.progress_every == 0 or k == r.n_steps):
+                rate = (k - start_step) / max(time.perf_counter() - t_loop, 1e-9)
+                eta = (r.n_steps - k) / max(rate, 1e-9)
+                load = row[1 + 6 + 2] if len(row) > 9 else float("nan")
+                log.info("step %d/%d  t = %.4e s  %s.Fz = %.4g N  energy error %.2e  %.0f steps/s  ETA %.0f s",
+                         k, r.n_steps, row[0], next(iter(r.sets)), load, row[-1], rate, eta)
+        if r.fields_every and k % r.fields_every == 0:
+            r.write_fields()
+        if r.checkpoint_every and k % r.checkpoint_every == 0:
+            r.write_history()
+            r.save_checkpoint()
+    r.write_history()
+    if r.fields_every and s.step_count % r.fields_every != 0:
+        r.write_fields()
+    r.close_fields()
+    wall = time.perf_counter() - t_wall
+    r.write_run_json(wall)
+    if s.step_count >= r.n_steps:
+        r.plot()
+    err = r.rows[-1][-1] if r.rows else 0.0
+    return RunSummary(outdir=outdir, steps=s.step_count, time=s.time, time_step=s.dt, wall_time=wall,
+                      energy_error=err, history_rows=len(r.rows))
+
+
+def read_history(path) -> dict:
+    """Read ``history.csv`` into {column: array}."""
+    text = Path(path).read_text()
+    lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    header = next(reader)
+    data = np.array([[float(v) for v in row] for row in reader])
+    return {h: data[:, i] for i, h in enumerate(header)}
