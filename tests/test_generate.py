@@ -177,3 +177,11 @@ def test_cli_generate_and_import(tmp_path, capsys):
     assert "missing" in capsys.readouterr().err
     assert main(["generate", "--mix", "C40", "-o", str(tmp_path / "bad.txt")]) == 2
     assert "--output" in capsys.readouterr().err
+
+
+def test_hxt_steiner_point_falls_back_to_delaunay():
+    """Seed 2 in a 60 mm cube makes gmsh's HXT insert a Steiner point: the classic Delaunay
+    kernel is used instead and the specimen still tiles its volume with the given nodes only."""
+    spec = generate_specimen(BENCHMARK, Prism(60.0, 60.0, 60.0), 2)
+    assert spec.nodes.shape[0] == spec.tets.max() + 1
+    assert abs(spec.facets.volume_signed.sum() - 60.0**3) / 60.0**3 < 1e-12

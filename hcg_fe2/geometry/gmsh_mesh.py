@@ -19,6 +19,7 @@ points. Gmsh is GPL and imported lazily, only inside these functions.
 from __future__ import annotations
 
 import contextlib
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,9 @@ DEGENERATE_REL_VOL = 1e-10
 _HUGE_SIZE = 1e6
 
 _session_active = False  # our own flag: gmsh 4.8 has no gmsh.isInitialized()
+
+
+log = logging.getLogger(__name__)
 
 
 class MeshingError(RuntimeError):
@@ -431,6 +435,20 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
         raise InputError(f"{len(close)} pairs of nodes closer than {tol:.3g} mm, e.g. nodes {i} and {j} "
                          "(surface nodes first, then interior points)")
 
+    # HXT first (fast); in rare configurations it inserts a Steiner point, then gmsh's
+    # classic Delaunay kernel (slower, also without Steiner points) is tried
+    errors = []
+    for algorithm in (10, 1):
+        try:
+            return _tetrahedralize_with(shape, surface, pts, spacing, algorithm, tree, tol, s, all_nodes)
+        except MeshingError as err:
+            errors.append(f"algorithm {algorithm}: {err}")
+            log.info("3-D meshing with gmsh algorithm %d failed (%s); trying the next one", algorithm, err)
+    raise MeshingError("constrained tetrahedralization failed: " + "; ".join(errors))
+
+
+def _tetrahedralize_with(shape, surface, pts, spacing, algorithm, tree, tol, s, all_nodes):
+    """One pass-2 attempt of :func:`tetrahedralize` with gmsh 3-D algorithm ``algorithm``."""
     with _gmsh_session("hcg_fe2_volume") as gmsh:
         occ = gmsh.model.occ
         vol = shape.add_to_occ(occ)
@@ -444,6 +462,7 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
         gmsh.option.setNumber("Mesh.MeshSizeMax", _HUGE_SIZE)
         gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+        gmsh.option.setNumber("Mesh.Algorithm3D", algorithm)
         _generate(gmsh, 3, "constrained tetrahedralization")
         tags, xyz, _ = gmsh.model.mesh.getNodes(-1, -1, False, False)
         _, tri_tags = gmsh.model.mesh.getElementsByType(2)
