@@ -1,0 +1,44 @@
+# SPDX-License-Identifier: MIT
+# # Discrete LDPM against the cross-code benchmarks (run with mpirun -n 2)
+#
+# Two tests of the multi-code LDPM benchmark (Lale et al. 2026; meshes in
+# tests/data/ldpm-benchmarks), run with the discrete solver on a DOLFINx-partitioned mesh:
+#
+# * free vibration of the 100 × 100 × 200 prism after a 50 N corner pulse: the dominant
+#   frequencies of the corner response are compared with 1409 Hz (bending) and 3011 Hz (θ_z);
+# * uniaxial strain of the Ø100 × 200 cylinder at 50 mm/s (mass scaling 100, kinetic energy
+#   reported): σ(ε) compared with the reference stresses at ε = 0.005 … 0.0499.
+#
+# ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_discrete_benchmarks.py``
+# writes results/demo_discrete/<case>/{history.csv, run.json, report.md, validation.png, ...}.
+# ``--quick`` shortens both runs (free vibration to 15 ms, uniaxial strain to ε = 0.015).
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mpi4py import MPI
+
+from hcg_fe2.discrete.validation import markdown, run_case
+from hcg_fe2.log import setup_logging
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="discrete LDPM: free vibration and uniaxial strain vs references")
+    p.add_argument("--outdir", default="results/demo_discrete")
+    p.add_argument("--quick", action="store_true", help="shortened runs")
+    args = p.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    setup_logging("INFO", comm)
+    cases = {"free_vibration": ["solver.duration=0.015"] if args.quick else [],
+             "uniaxial_strain": ["solver.mass_scaling=100.0"] + (["solver.duration=0.062"] if args.quick else [])}
+    for case, overrides in cases.items():
+        report = run_case(case, Path(args.outdir) / case, overrides, comm)
+        if comm.rank == 0:
+            print(markdown(report))
+    if comm.rank == 0:
+        print(f"plots: {args.outdir}/free_vibration/validation.png, {args.outdir}/uniaxial_strain/validation.png")
+
+
+if __name__ == "__main__":
+    main()
