@@ -58,9 +58,12 @@ def test_one_rank_and_two_ranks_give_the_same_reactions(specimen_file, tmp_path)
     comm = MPI.COMM_WORLD
     out = _shared_dir(tmp_path)
     cfg = resolve_config(config=small_compression_config(specimen_file))
-    run(cfg, out / "world", comm)
+    with_fields = copy.deepcopy(cfg)
+    with_fields["output"]["fields_every"] = 250
+    run(with_fields, out / "world", comm)
     if comm.rank == 0:
         run(copy.deepcopy(cfg), out / "self", MPI.COMM_SELF)
+        _check_field_files(out / "world")
         a = read_history(out / "world" / "history.csv")
         b = read_history(out / "self" / "history.csv")
         force = a["top.Fz_N"]
@@ -70,6 +73,20 @@ def test_one_rank_and_two_ranks_give_the_same_reactions(specimen_file, tmp_path)
             assert np.allclose(a[key], b[key], rtol=0, atol=1e-10 * max(np.abs(b[key]).max(), 1e-300)), key
         assert np.abs(a["top.Fx_N"] - b["top.Fx_N"]).max() <= 1e-10 * scale
     comm.barrier()
+
+
+def _check_field_files(folder: Path) -> None:
+    """XDMF (displacement, rotation) and facet VTU frames (crack opening, damage) are readable."""
+    import xml.etree.ElementTree as ET
+
+    xdmf = ET.parse(folder / "fields.xdmf").getroot()
+    names = {g.get("Name") for g in xdmf.iter("Grid")}
+    assert {"displacement_mm", "rotation_rad"} <= names, names
+    frames = ET.parse(folder / "facets.pvd").getroot().findall(".//DataSet")
+    assert len(frames) >= 2
+    vtu = ET.parse(folder / frames[-1].get("file")).getroot()
+    arrays = {a.get("Name") for a in vtu.iter("DataArray")}
+    assert {"crack_opening_mm", "damage", "stress_MPa", "dissipated_energy_Nmm"} <= arrays, arrays
 
 
 @pytest.mark.mpi

@@ -294,8 +294,10 @@ class DiscreteRun:
         if z["node_u"].shape[0] != part.n_nodes_global or z["facet_stress"].shape[0] != 12 * part.n_tets_global:
             raise InputError(f"checkpoint in {d} does not match this specimen (node/facet counts differ)")
         sc = z["scalars"]
-        if float(sc[2]) != s.dt:
+        if abs(float(sc[2]) - s.dt) > 1e-9 * s.dt:
             raise InputError(f"checkpoint time step {sc[2]} s differs from this run's {s.dt} s; keep the same config")
+        # the stability bound of another partition differs by round-off: continue with the run's step
+        s.dt = float(sc[2])
         ids, rows = part.node_original, part.facets.global_row
         for name in self._NODE_ARRAYS:
             values = z[f"node_{name}"][ids]
