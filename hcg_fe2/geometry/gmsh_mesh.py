@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.ldpm.tessellation import tet_volumes
 
 __all__ = ["SurfaceMesh", "MeshingError", "build_surface_mesh", "tetrahedralize", "tet_volumes"]
 
@@ -546,8 +547,4 @@ def _canonical_tets(tets: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out, np.int64)
 
 
-def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """Signed volumes (mm³) of tets (T, 4) over nodes (N, 3)."""
-    x = np.asarray(nodes, float)[tets]
-    return np.einsum("ij,ij->i", x[:, 1] - x[:, 0], np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0])) / 6.0
 

@@ -24,6 +24,13 @@ log = logging.getLogger(__name__)
 SURFACE_NODE_DIAMETER_FACTOR = 1.1
 
 
+def tessellation_diameters(diameters: np.ndarray, min_diameter: float) -> np.ndarray:
+    """Copy of ``diameters`` (mm) with zero-radius surface nodes given 1.1·d0 (ldpm.md §2.1)."""
+    d = np.array(diameters, dtype=np.float64)
+    d[d == 0.0] = SURFACE_NODE_DIAMETER_FACTOR * min_diameter
+    return d
+
+
 @dataclass
 class Specimen:
     """A tessellated LDPM specimen (mm, t).
@@ -89,9 +96,7 @@ class Specimen:
 
     def tessellation_diameters(self) -> np.ndarray:
         """Diameters used by the tessellation: surface nodes get 1.1·d0 (ldpm.md §2.1)."""
-        d = self.diameters.copy()
-        d[d == 0.0] = SURFACE_NODE_DIAMETER_FACTOR * self.min_diameter
-        return d
+        return tessellation_diameters(self.diameters, self.min_diameter)
 
     def summary(self) -> dict:
         """Counts and volumes a user wants to see after generation/import."""
@@ -139,9 +144,7 @@ def tessellate_specimen(nodes, diameters, tets, min_diameter, density, **kwargs)
     tets, removed = clean_tets(nodes, tets)
     if removed:
         log.info("removed %d degenerate tetrahedra", removed)
-    tess_d = diameters.copy()
-    tess_d[tess_d == 0.0] = SURFACE_NODE_DIAMETER_FACTOR * min_diameter
-    facets = build_facets(nodes, tess_d, tets)
+    facets = build_facets(nodes, tessellation_diameters(diameters, min_diameter), tets)
     cells = cell_properties(facets, nodes.shape[0], density)
     timings["tessellation_s"] = time.perf_counter() - t0
     return Specimen(nodes=nodes, diameters=diameters, tets=tets, facets=facets, cells=cells,
