@@ -99,8 +99,7 @@ class ExplicitSolver:
         self.state = FacetState.zeros(f.n_facets)
         self._strain = np.zeros((f.n_facets, 3))
         self._eps_v_tet = np.zeros(part.tets_local.shape[0])
-        self._force = np.zeros((n, 3))
-        self._moment = np.zeros((n, 3))
+        self._local = np.zeros((n, 6))    # rank-local nodal forces (3) and moments (3)
         self._work = part.new_function("assembly_buffer")
         self.time = 0.0
         self.step_count = 0
@@ -156,12 +155,11 @@ class ExplicitSolver:
         tet_volumetric_strain(self.tet_points, self.u, part.tets_local, part.tet_volume, self._eps_v_tet)
         facet_strains(self.u, self.theta, f.node_a, f.node_b, f.normal, f.tangent_m, f.tangent_l, f.lever_a,
                       f.lever_b, f.length, self._strain)
-        eps_v = self._eps_v_tet[f.local_tet]
+        eps_v = np.repeat(self._eps_v_tet, 12)  # facets are stored tet-major, 12 per owned cell
         update(self.params, self._strain, eps_v, f.length, f.area, self.state, self.state)
         scatter_internal_forces(self.state.stress, f.area, f.normal, f.tangent_m, f.tangent_l, f.lever_a,
-                                f.lever_b, f.node_a, f.node_b, self._force, self._moment)
-        local = np.concatenate([self._force, self._moment], axis=1)
-        self.f_int = self.part.assemble(local, self._work)
+                                f.lever_b, f.node_a, f.node_b, self._local[:, :3], self._local[:, 3:])
+        self.f_int = self.part.assemble(self._local, self._work)
 
     def q(self) -> np.ndarray:
         """(n_local, 6) current displacements and rotations."""

@@ -154,7 +154,6 @@ def tet_volumetric_kinematics(tet_points, q, tets, volume0, grad, basis, eps_v, 
         d = np.empty((3, 3))
         n0 = 6 * tets[t, 0]
         for k in range(3):
-            nk = 6 * tets[t, k + 1]
             for i in range(3):
                 e[k, i] = tet_points[t, k + 1, i] - tet_points[t, 0, i]
         for k in range(3):
