@@ -127,7 +127,8 @@ def _triple(a0, a1, a2, b0, b1, b2, c0, c1, c2):
 
 
 @numba.njit(cache=True)
-def tet_volumetric_kinematics(tet_points, q, tets, volume0, grad, basis, eps_v, deps_dx, deps_de):
+def tet_volumetric_kinematics(tet_points, q, tets, volume0, grad, basis, eps_v, deps_dx, deps_de,
+                              want_derivatives=True):
     """ε_V of every tet from the total vertex displacements, and its derivatives.
 
     Vertex k of tet t moves by ``grad · (X_k − X_0) + w_k`` relative to vertex 0 (a uniform
@@ -147,11 +148,12 @@ def tet_volumetric_kinematics(tet_points, q, tets, volume0, grad, basis, eps_v, 
         eps_v: (T,) out, ε_V.
         deps_dx: (T, 4, 3) out, 1/mm.
         deps_de: (T, 6) out.
+        want_derivatives: if False only ``eps_v`` is written.
     """
+    e = np.empty((3, 3))
+    d = np.empty((3, 3))
     for t in range(tets.shape[0]):
         # reference edges e_k = X_k − X_0 and their displacement increments d_k
-        e = np.empty((3, 3))
-        d = np.empty((3, 3))
         n0 = 6 * tets[t, 0]
         for k in range(3):
             for i in range(3):
@@ -176,6 +178,8 @@ def tet_volumetric_kinematics(tet_points, q, tets, volume0, grad, basis, eps_v, 
                  + _triple(da0, da1, da2, db0, db1, db2, dc0, dc1, dc2))
         s = 1.0 / (18.0 * volume0[t])          # ε_V = Δdet / (6 · 3 V0)
         eps_v[t] = delta * s
+        if not want_derivatives:
+            continue
         # current edges x_k − x_0 = e + d; ∂det/∂x_1 = x2' × x3', etc.
         p0, p1, p2 = a0 + da0, a1 + da1, a2 + da2
         r0, r1, r2 = b0 + db0, b1 + db1, b2 + db2
@@ -436,17 +440,19 @@ class ElasticOperators:
     """Elastic quantities of one geometry and one (E0, α), shared by every RVE that uses them.
 
     Attributes:
-        factorization: :class:`SparseLU` of the elastic K_ff (fixed DOFs as identity rows).
+        factorization: LU (``solve(rhs)``) of the elastic K_ff (fixed DOFs as identity rows).
         modes: (6 N, 6) elastic fluctuation modes ``dq/dE = −K_ff⁻¹ K_fM`` (per unit Mandel
             strain), mm (rad).
         tangent: (6, 6) elastic homogenized tangent C_el (Mandel), MPa.
-        k_data: (nnz,) CSC data of the elastic K_ff (for the "has the tangent changed" test).
+        k_data: (nnz,) CSC data of the elastic K_ff.
+        k_mf: (6, 6 N) elastic K_Mf (= K_fMᵀ).
     """
 
-    factorization: SparseLU
+    factorization: object
     modes: np.ndarray
     tangent: np.ndarray
     k_data: np.ndarray
+    k_mf: np.ndarray
 
 
 # ----------------------------------------------------------------------------------------------
@@ -560,6 +566,7 @@ class RVEOperators:
         """The K_ff matrix with the given CSC data (shares the pattern arrays)."""
         m = sp.csc_matrix((k_data, self.indices, self.indptr), shape=(self.n_dofs, self.n_dofs))
         m.has_sorted_indices = True
+        m.structurally_symmetric = True     # lets MumpsLU skip the CSR conversion
         return m
 
     # ------------------------------------------------------------------ workspace
@@ -568,15 +575,15 @@ class RVEOperators:
         return Workspace(self)
 
     # ------------------------------------------------------------------ evaluation helpers
-    def kinematics(self, q, macro_strain, ws: "Workspace") -> None:
-        """Facet strains and tet ε_V (and derivatives) into ``ws`` for DOFs q and macro E."""
+    def kinematics(self, q, macro_strain, ws: "Workspace", derivatives: bool = True) -> None:
+        """Facet strains and tet ε_V (and, if ``derivatives``, ∂ε_V/∂x, ∂ε_V/∂E) into ``ws``."""
         e = np.ascontiguousarray(macro_strain, dtype=np.float64)
         h = mandel_to_tensor(e)
         fluctuation_facet_strains(q, self.node_a, self.node_b, self.normal, self.tangent_m,
                                   self.tangent_l, self.lever_a, self.lever_b, self.length,
                                   self.projection, e, ws.strain)
         tet_volumetric_kinematics(self.tet_points, q, self.tets, self.tet_volume0, h, self.basis,
-                                  ws.eps_v_tet, ws.deps_dx, ws.deps_de)
+                                  ws.eps_v_tet, ws.deps_dx, ws.deps_de, derivatives)
         np.take(ws.eps_v_tet, self.facet_tet, out=ws.eps_v)
 
     def assemble(self, stress, tangent, dstress_dvol, ws: "Workspace", want_k: bool,
@@ -590,15 +597,18 @@ class RVEOperators:
                      ws.sigma_full, ws.force_scale)
 
     # ------------------------------------------------------------------ elastic operators
-    def elastic(self, material) -> ElasticOperators:
-        """Elastic factorization, modes and C_el for ``material`` (cached per (E0, α)).
+    def elastic(self, material, backend: str = "auto") -> ElasticOperators:
+        """Elastic factorization, modes and C_el for ``material`` (cached per (E0, α, backend)).
 
         Args:
             material: ``FacetMaterial`` (only E0 and α are used).
+            backend: LU backend (see ``hcg_fe2.rve.solver.make_factorization``).
         """
+        from hcg_fe2.rve.solver import make_factorization
+
         e0 = float(material.normal_modulus)
         alpha = float(material.shear_normal_coupling)
-        key = (e0, alpha)
+        key = (e0, alpha, backend)
         if key not in self._elastic:
             ws = self.workspace()
             nf = self.n_facets
@@ -609,11 +619,12 @@ class RVEOperators:
             zero = np.zeros(self.n_dofs)
             self.kinematics(zero, np.zeros(6), ws)
             self.assemble(np.zeros((nf, 3)), tangent, np.zeros((nf, 3)), ws, True, True)
-            lu = SparseLU(self.csc(ws.k_data))
+            lu = make_factorization(self.csc(ws.k_data), backend)
             modes = -lu.solve(ws.k_fm)
             c = (ws.k_mm + ws.k_mf @ modes) / self.volume
             self._elastic[key] = ElasticOperators(factorization=lu, modes=np.ascontiguousarray(modes),
-                                                  tangent=c, k_data=ws.k_data.copy())
+                                                  tangent=c, k_data=ws.k_data.copy(),
+                                                  k_mf=ws.k_mf.copy())
         return self._elastic[key]
 
 

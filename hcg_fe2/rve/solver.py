@@ -1,0 +1,923 @@
+# SPDX-License-Identifier: MIT
+"""The periodic LDPM RVE: implicit equilibrium, homogenized stress and tangent, trial/commit state.
+
+Owns :class:`PeriodicRVESolver` (the per-Gauss-point contract of homogenization_fe2.md §1.8),
+its options, state, status and response records, and the sparse LU backends:
+
+* ``update(E_new)`` is a pure function of (E_new, committed state): it never writes the
+  committed state and returns σ (6, Mandel, symmetrized; the skew part is reported), the
+  consistent tangent C (6 × 6, static condensation §1.7), a status record and the trial state;
+  ``advance()`` commits the trial of the last successful update, ``revert()`` drops it.
+  ``update(E, stress_control=(mask, σ*))`` solves for the stress-controlled strains too
+  (fluctuation system bordered by the macro rows), which is what mixed control uses.
+* Equilibrium ``r(q; E) = Σ A ℓ Gᵀ t(ε(q, E), ε_V(q, E); hⁿ) = 0`` (§1.3) is solved with the
+  consistent tangent (including ∂σ/∂ε_V · ∂ε_V/∂q) by Newton with a backtracking line search,
+  preceded by Anderson-accelerated iterations that reuse the committed factorization (or the
+  elastic one, shared by all RVEs of the geometry), and with elastic iterations as the
+  fallback; facets are always re-integrated from the committed history
+  (``hcg_fe2.rve.facet_update`` splits increments at ε_N = 0 and holds facets that toggle
+  across a jump of the law).
+* Increments are split automatically: by ``max_strain_increment`` up front, and by bisection
+  whenever a sub-increment does not converge (sub-states are committed locally, never to the
+  solver's committed state). When even the smallest sub-increment fails, the response carries
+  ``status.converged = False`` and a reason instead of a wrong answer.
+
+Units: mm, N, MPa; macro strain/stress in Mandel order (11, 22, 33, 23, 13, 12) with √2 on the
+shear components. Does not own the geometry operators (``hcg_fe2.rve.operators``), batching
+(``hcg_fe2.rve.batch``) or loading paths (``hcg_fe2.rve.mixed``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from hcg_fe2.errors import InputError, require_choice, require_positive
+from hcg_fe2.ldpm.facet_law import FacetState
+from hcg_fe2.ldpm.kinematics import mandel_from_tensor
+from hcg_fe2.rve.facet_update import _subset, branch_jump, update_rve_facets
+from hcg_fe2.rve.operators import RVEOperators, SparseLU
+
+#: The last Newton factorization is reused for the condensed tangent if the converged K_ff
+#: differs from the factorized one by at most this fraction of max |K_ij| (the error of C is then
+#: of the same relative order); otherwise K_ff is refactorized at convergence.
+TANGENT_REUSE_TOLERANCE = 1e-8
+
+#: A state is elastic (C = C_el, modes = elastic modes) if every facet tangent equals the elastic
+#: one to this fraction of E0 (round-off of the tensile-branch formula).
+ELASTIC_TOLERANCE = 1e-10
+
+#: A kind of iteration stagnates if its last STALL_WINDOW residuals are all above half the best
+#: residual before them: Newton/reuse iterations then fall back to elastic ones, elastic ones
+#: give up (and the increment is bisected).
+STALL_WINDOW = 8
+
+#: A facet that leaves the compressive branch and comes back this many times during the
+#: iterations of one sub-increment is held on it (see ``facet_update.update_rve_facets``).
+HOLD_AFTER_TOGGLES = 2
+
+#: ... provided the law jumps there by more than this fraction of σt (elastic facets do not).
+HOLD_JUMP_TOLERANCE = 1e-6
+
+#: Methods of :class:`SolverOptions`.
+METHODS = ("auto", "newton", "initial_stiffness")
+
+
+@dataclass
+class SolverOptions:
+    """Options of :class:`PeriodicRVESolver`.
+
+    Attributes:
+        method: ``"newton"`` — consistent-tangent Newton from the first iteration (elastic
+            iterations if a Newton direction finds no descent, see ``_equilibrate``);
+            ``"initial_stiffness"`` — Anderson-accelerated iterations with the elastic
+            factorization (one per geometry and material, shared by all RVEs), then one
+            factorization at convergence for the tangent (none if the state is elastic);
+            ``"auto"`` (default) — the same with the factorization of the committed tangent
+            (elastic while the committed state is elastic), switching to Newton when the
+            iterations contract by less than ``contraction`` (and, like ``"newton"``, to
+            elastic iterations if Newton finds no descent).
+        tolerance: convergence when ‖r‖ ≤ tolerance · ‖Σ A ℓ |G|ᵀ|t|‖ (moments scaled by the
+            mean edge length), i.e. relative to the magnitude of the balanced facet forces.
+        max_iterations: corrections per (sub-)increment (all kinds together).
+        contraction: ``"auto"`` switches to Newton when ‖r_k+1‖ > contraction · ‖r_k‖ in two
+            successive reuse iterations (or the residual grows above the predictor's).
+        anderson_depth: depth of the Anderson mixing of the reuse iterations (0: plain).
+        line_search: backtracking (Armijo on ‖r‖) for the Newton corrections.
+        max_line_search: halvings of a Newton correction.
+        max_cuts: bisections of a failing increment (the smallest sub-increment is
+            ``2^-max_cuts`` of it).
+        stress_tolerance: under stress control, |σ_i − σ*_i| ≤ stress_tolerance · max(σt, |σ|)
+            is required as well.
+        stagnation_tolerance: if the elastic iterations stagnate while the homogenized stress
+            of the last iterates varies by at most this fraction of max(|σ|, σt), the best
+            iterate is accepted and the status flagged ``approximate`` (a last resort: the LDPM
+            law jumps where a facet that slid in compression re-enters the tensile branch, and
+            facets toggling across such jumps are normally held, see ``HOLD_AFTER_TOGGLES``);
+            None: such increments fail (and are bisected).
+        max_strain_increment: if set, increments with max |ΔE_i| above it are split up front
+            into equal sub-increments (–).
+        compute_tangent: compute the condensed tangent (else C = the committed one, and the
+            trial keeps no modes).
+        keep_factorization: keep the factorization of the converged tangent in the state and
+            use it as the iteration matrix of the next increment (memory: L + U of K_ff per
+            RVE); otherwise the shared elastic factorization is used.
+        backend: sparse LU backend, ``"auto"`` (MUMPS if petsc4py has it, else SuperLU),
+            ``"superlu"`` or ``"mumps"``.
+    """
+
+    method: str = "auto"
+    tolerance: float = 1e-10
+    max_iterations: int = 100
+    contraction: float = 0.5
+    anderson_depth: int = 5
+    line_search: bool = True
+    max_line_search: int = 6
+    max_cuts: int = 6
+    stress_tolerance: float = 1e-7
+    stagnation_tolerance: float | None = 1e-5
+    max_strain_increment: float | None = None
+    compute_tangent: bool = True
+    keep_factorization: bool = True
+    backend: str = "auto"
+
+    def __post_init__(self):
+        require_choice("method", self.method, METHODS)
+        require_choice("backend", self.backend, ("auto", "superlu", "mumps"))
+        require_positive("tolerance", self.tolerance)
+        require_positive("stress_tolerance", self.stress_tolerance)
+        for name in ("max_iterations", "max_line_search", "max_cuts", "anderson_depth"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InputError(f"{name} = {v!r} must be an integer >= 0")
+        if self.max_iterations < 1:
+            raise InputError(f"max_iterations = {self.max_iterations!r} must be >= 1")
+        if not 0.0 < float(self.contraction) < 1.0:
+            raise InputError(f"contraction = {self.contraction!r} must lie in (0, 1)")
+        if self.max_strain_increment is not None:
+            require_positive("max_strain_increment", self.max_strain_increment)
+        if self.stagnation_tolerance is not None:
+            require_positive("stagnation_tolerance", self.stagnation_tolerance)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "SolverOptions":
+        """Build from a mapping of field names (unknown keys raise InputError)."""
+        allowed = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - allowed)
+        if unknown:
+            raise InputError(f"unknown RVE solver option(s) {', '.join(unknown)}; allowed: "
+                             f"{', '.join(sorted(allowed))}")
+        return cls(**values)
+
+
+@dataclass
+class RVEState:
+    """Mechanical state of one RVE (committed or trial).
+
+    Attributes:
+        macro_strain: (6,) E, Mandel.
+        q: (6 N,) fluctuation DOFs (w, φ) per master particle, mm / rad.
+        facets: ``FacetState`` of all facets (strain, stress, history, energies).
+        stress: (6,) σ = Mandel(sym σ), MPa.
+        stress_full: (3, 3) full σ_ij = (1/V) Σ A ℓ t_i n_j, MPa (skew part ≈ 0 at equilibrium).
+        tangent: (6, 6) consistent tangent dσ/dE, MPa (row-major, σ_i = C_ij E_j).
+        modes: (6 N, 6) dq/dE at this state (predictor of the next increment), or None.
+        factorization: LU of K_ff at this state (iteration matrix), or None (use elastic).
+        elastic: True if every facet is on its elastic branch (D = D_el, ∂σ/∂ε_V = 0).
+        substeps: sub-increments the state was reached in (from the committed state).
+        k_mf: (6, 6 N) K_Mf = ∂(Vσ)/∂q at this state (bordered mixed-control corrections).
+    """
+
+    macro_strain: np.ndarray
+    q: np.ndarray
+    facets: FacetState
+    stress: np.ndarray
+    stress_full: np.ndarray
+    tangent: np.ndarray
+    modes: np.ndarray | None
+    factorization: object = None
+    elastic: bool = True
+    substeps: int = 1
+    k_mf: np.ndarray | None = None
+
+    def copy(self) -> "RVEState":
+        """Deep copy of the arrays (the factorization is shared: it is never modified)."""
+        return RVEState(macro_strain=self.macro_strain.copy(), q=self.q.copy(), facets=self.facets.copy(),
+                        stress=self.stress.copy(), stress_full=self.stress_full.copy(),
+                        tangent=self.tangent.copy(), modes=None if self.modes is None else self.modes.copy(),
+                        factorization=self.factorization, elastic=self.elastic, substeps=self.substeps,
+                        k_mf=None if self.k_mf is None else self.k_mf.copy())
+
+    def copy_from(self, other: "RVEState") -> None:
+        """Overwrite in place with ``other`` (commit)."""
+        np.copyto(self.macro_strain, other.macro_strain)
+        np.copyto(self.q, other.q)
+        self.facets.copy_from(other.facets)
+        np.copyto(self.stress, other.stress)
+        np.copyto(self.stress_full, other.stress_full)
+        np.copyto(self.tangent, other.tangent)
+        if other.modes is None:
+            self.modes = None
+        elif self.modes is None:
+            self.modes = other.modes.copy()
+        else:
+            np.copyto(self.modes, other.modes)
+        self.factorization = other.factorization
+        self.elastic = other.elastic
+        self.substeps = other.substeps
+        if other.k_mf is None:
+            self.k_mf = None
+        elif self.k_mf is None:
+            self.k_mf = other.k_mf.copy()
+        else:
+            np.copyto(self.k_mf, other.k_mf)
+
+    @property
+    def dissipated_energy(self) -> float:
+        """Σ facet dissipated energy, N·mm."""
+        return float(np.sum(self.facets.dissipated_energy))
+
+    @property
+    def internal_work(self) -> float:
+        """Σ facet internal work, N·mm."""
+        return float(np.sum(self.facets.internal_work))
+
+
+@dataclass
+class RVEStatus:
+    """Outcome of one :meth:`PeriodicRVESolver.update`.
+
+    Attributes:
+        converged: True if equilibrium was reached for the full increment.
+        iterations: corrections (linear solves) over all sub-increments.
+        residual_history: relative residual norms ‖r‖/‖f‖ of each sub-increment (list of
+            lists), starting with the predictor; under stress control the merit
+            √((‖r‖/‖f‖)² + (max|σ_u − σ*_u|/max(σt, |σ|))²).
+        substeps: sub-increments solved (1 without splitting).
+        cuts: bisections done after failures.
+        line_search_steps: backtracking halvings.
+        factorizations: sparse LU factorizations done.
+        reason: why it failed ("" when converged).
+        corrections: kind of each correction per sub-increment ("R" reused factorization,
+            "N" Newton, "E" elastic factorization).
+        approximate: True if a sub-increment was accepted at stagnation (see
+            ``SolverOptions.stagnation_tolerance``); then ``stress_spread`` (MPa) is the range of
+            the homogenized stress over the last iterates and ``accepted_residual`` the relative
+            residual accepted.
+        held_facets: facets held on the compressive branch (most in one sub-increment; see
+            ``hcg_fe2.rve.facet_update.update_rve_facets``).
+    """
+
+    converged: bool = False
+    iterations: int = 0
+    residual_history: list = field(default_factory=list)
+    substeps: int = 0
+    cuts: int = 0
+    line_search_steps: int = 0
+    factorizations: int = 0
+    reason: str = ""
+    corrections: list = field(default_factory=list)
+    approximate: bool = False
+    stress_spread: float = 0.0
+    accepted_residual: float = 0.0
+    held_facets: int = 0
+
+    @property
+    def rates(self) -> list:
+        """Convergence-order estimates log(e_k+1/e_k)/log(e_k/e_k-1) of the last sub-increment."""
+        return convergence_rates(self.residual_history[-1] if self.residual_history else [])
+
+
+@dataclass
+class RVEResponse:
+    """What :meth:`PeriodicRVESolver.update` returns.
+
+    Attributes:
+        stress: (6,) σ (Mandel, symmetrized), MPa; the committed stress if not converged.
+        tangent: (6, 6) consistent tangent C = dσ/dE (Mandel, row-major), MPa.
+        status: :class:`RVEStatus`.
+        trial: trial :class:`RVEState` (None if not converged); valid until the next update.
+        skew: (3,) axial vector of the skew part of σ, MPa.
+        skew_ratio: |skew σ| / |σ| (Frobenius norms; 0 for σ = 0).
+        strain: (6,) macro strain of the solution (differs from the input where stress-controlled).
+    """
+
+    stress: np.ndarray
+    tangent: np.ndarray
+    status: RVEStatus
+    trial: RVEState | None
+    skew: np.ndarray
+    skew_ratio: float
+    strain: np.ndarray | None = None
+
+    @property
+    def converged(self) -> bool:
+        return self.status.converged
+
+    @property
+    def iterations(self) -> int:
+        return self.status.iterations
+
+
+def convergence_rates(history) -> list:
+    """Order estimates p_k = log(e_k+1/e_k) / log(e_k/e_k-1) of a residual sequence (> 0 entries)."""
+    e = [float(v) for v in history if v > 0.0 and math.isfinite(v)]
+    out = []
+    for k in range(1, len(e) - 1):
+        den = math.log(e[k] / e[k - 1])
+        if den != 0.0:
+            out.append(math.log(e[k + 1] / e[k]) / den)
+    return out
+
+
+@numba.njit(cache=True)
+def _is_elastic(tangent, dstress_dvol, e0, et, rtol):
+    """True if |D − diag(E0, E_T, E_T)| ≤ rtol·E0 and |∂σ/∂ε_V| ≤ rtol·E0 on every facet."""
+    tol = rtol * e0
+    for f in range(tangent.shape[0]):
+        for a in range(3):
+            if abs(dstress_dvol[f, a]) > tol:
+                return False
+            for b in range(3):
+                ref = 0.0
+                if a == b:
+                    ref = e0 if a == 0 else et
+                if abs(tangent[f, a, b] - ref) > tol:
+                    return False
+    return True
+
+
+def _skew(stress_full):
+    s = 0.5 * (stress_full - stress_full.T)
+    axial = np.array([s[2, 1], s[0, 2], s[1, 0]])
+    n = np.linalg.norm(stress_full)
+    return axial, (float(np.linalg.norm(s) / n) if n > 0.0 else 0.0)
+
+
+def make_factorization(matrix, backend: str = "auto"):
+    """Sparse LU of ``matrix`` with the chosen backend.
+
+    Args:
+        matrix: square ``scipy.sparse`` matrix.
+        backend: ``"mumps"`` (petsc4py, sequential), ``"superlu"`` (scipy) or ``"auto"``
+            (MUMPS if available: 2–3× faster factorizations on RVE matrices, see
+            benchmarks/bench_rve.py; else SuperLU).
+
+    Returns:
+        An object with ``solve(rhs)`` for (n,) or (n, k) right-hand sides.
+    """
+    if backend == "mumps" or (backend == "auto" and _have_mumps()):
+        return MumpsLU(matrix)
+    return SparseLU(matrix)
+
+
+_MUMPS = None
+
+
+def _have_mumps() -> bool:
+    global _MUMPS
+    if _MUMPS is None:
+        try:
+            from petsc4py import PETSc
+
+            _MUMPS = bool(PETSc.Sys.hasExternalPackage("mumps"))
+        except ImportError:  # pragma: no cover
+            _MUMPS = False
+    return _MUMPS
+
+
+class MumpsLU:
+    """Sparse LU with MUMPS through petsc4py (sequential), same interface as ``SparseLU``.
+
+    A CSC matrix with a *structurally symmetric* pattern (every RVE matrix) is handed over
+    without conversion: its CSC arrays are the CSR arrays of its transpose, which is factorized
+    and solved with ``solveTranspose``.
+    """
+
+    def __init__(self, matrix):
+        from petsc4py import PETSc
+
+        if not _have_mumps():
+            raise InputError("backend = 'mumps' needs petsc4py with MUMPS")
+        self._transposed = sp.isspmatrix_csc(matrix) and bool(getattr(matrix, "structurally_symmetric", False))
+        a = matrix if self._transposed else matrix.tocsr()
+        if not self._transposed:
+            a.sort_indices()
+        self.shape = a.shape
+        self._mat = PETSc.Mat().createAIJ(size=a.shape, csr=(a.indptr.astype(PETSc.IntType),
+                                                              a.indices.astype(PETSc.IntType), a.data),
+                                          comm=PETSc.COMM_SELF)
+        self._mat.assemble()
+        ksp = PETSc.KSP().create(PETSc.COMM_SELF)
+        ksp.setOperators(self._mat)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        ksp.setUp()                         # symbolic + numeric factorization
+        self._ksp = ksp
+        self._b, self._x = self._mat.createVecLeft(), self._mat.createVecRight()
+        try:
+            self.nnz_factors = int(pc.getFactorMatrix().getMumpsInfog(29))
+        except Exception:  # pragma: no cover - older petsc4py
+            self.nnz_factors = -1
+
+    def __del__(self):
+        # petsc4py does not free the MUMPS factors when the Python objects die: destroy explicitly
+        for name in ("_ksp", "_mat", "_b", "_x"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                try:
+                    obj.destroy()
+                except Exception:  # pragma: no cover - interpreter shutdown
+                    pass
+
+    def solve(self, rhs) -> np.ndarray:
+        r = np.asarray(rhs, dtype=np.float64)
+        cols = r.reshape(self.shape[0], -1)
+        out = np.empty_like(cols)
+        for j in range(cols.shape[1]):
+            self._b.setArray(np.ascontiguousarray(cols[:, j]))
+            if self._transposed:
+                self._ksp.solveTranspose(self._b, self._x)
+            else:
+                self._ksp.solve(self._b, self._x)
+            out[:, j] = self._x.getArray()
+        return out.reshape(r.shape)
+
+
+class PeriodicRVESolver:
+    """One periodic LDPM RVE with committed/trial state (homogenization_fe2.md §1.8).
+
+    Args:
+        rve: ``PeriodicRVE`` or prebuilt :class:`~hcg_fe2.rve.operators.RVEOperators` (share
+            one operators object among all RVEs of a geometry: it caches the elastic
+            factorization).
+        material: ``FacetMaterial``.
+        options: :class:`SolverOptions` (default options if None).
+        workspace: scratch arrays to use (shared by RVEs updated one after the other, e.g. by
+            :class:`~hcg_fe2.rve.batch.BatchRVE`); a private one if None.
+
+    Example:
+        >>> solver = PeriodicRVESolver(rve, get_material("A"))
+        >>> r = solver.update(np.array([1e-4, 0, 0, 0, 0, 0]))
+        >>> if r.converged: solver.advance()
+    """
+
+    def __init__(self, rve, material, options: SolverOptions | None = None, workspace=None):
+        from hcg_fe2.ldpm.material import FacetMaterial
+
+        if not isinstance(material, FacetMaterial):
+            raise InputError(f"material must be a FacetMaterial, got {type(material).__name__}")
+        self.ops = rve if isinstance(rve, RVEOperators) else RVEOperators(rve)
+        self.material = material
+        self.params = material.to_array()
+        self.options = SolverOptions() if options is None else options
+        if not isinstance(self.options, SolverOptions):
+            raise InputError("options must be a SolverOptions")
+        ops = self.ops
+        self.elastic_ops = ops.elastic(material, self.options.backend)
+        self.ws = ops.workspace() if workspace is None else workspace
+        self._e0 = float(material.normal_modulus)
+        self._et = float(material.shear_normal_coupling * material.normal_modulus)
+        self._stress_ref = float(material.tensile_strength)
+        lbar = float(np.mean(ops.length))
+        self._dof_scale = np.tile(np.array([1.0, 1.0, 1.0, 1.0 / lbar, 1.0 / lbar, 1.0 / lbar]), ops.n_nodes)
+        nf = ops.n_facets
+        el = self.elastic_ops
+        self.committed = RVEState(macro_strain=np.zeros(6), q=np.zeros(ops.n_dofs), facets=FacetState.zeros(nf),
+                                  stress=np.zeros(6), stress_full=np.zeros((3, 3)), tangent=el.tangent.copy(),
+                                  modes=el.modes.copy(), factorization=None, elastic=True, k_mf=el.k_mf.copy())
+        self._buffers = (FacetState.zeros(nf), FacetState.zeros(nf))
+        self._toggles = self._branch = self._hold = None
+        self._trial: RVEState | None = None
+        self.stats = {"updates": 0, "iterations": 0, "factorizations": 0}
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def trial(self) -> RVEState | None:
+        """Trial state of the last successful :meth:`update` (None after advance/revert)."""
+        return self._trial
+
+    @property
+    def elastic_tangent(self) -> np.ndarray:
+        """(6, 6) elastic homogenized tangent C_el, MPa."""
+        return self.elastic_ops.tangent
+
+    def update(self, macro_strain, stress_control=None) -> RVEResponse:
+        """Equilibrate the RVE at the macro strain E_new from the committed state.
+
+        Facets are always integrated from the committed history; the fluctuation DOFs start
+        from the committed ones plus the committed modes times ΔE.
+
+        Args:
+            macro_strain: (6,) E_new (Mandel). Components that are stress-controlled are
+                unknowns (their values here are ignored).
+            stress_control: optional ``(mask, stress)``: (6,) bool mask of stress-controlled
+                components and (6,) prescribed stresses (MPa, used where mask). Their strains
+                are solved for together with the fluctuations (one Newton system bordered by
+                the macro rows, §1.7 blocks), so σ_i = stress_i within
+                ``options.stress_tolerance``. Used by :class:`~hcg_fe2.rve.mixed.MixedControl`.
+
+        Returns:
+            :class:`RVEResponse` (``strain`` holds the solved E). The committed state is never
+            modified.
+        """
+        e_new = np.asarray(macro_strain, dtype=np.float64)
+        if e_new.shape != (6,) or not np.all(np.isfinite(e_new)):
+            raise InputError(f"macro_strain must be 6 finite Mandel components, got {macro_strain!r}")
+        ctrl = None
+        if stress_control is not None:
+            mask, target = stress_control
+            mask = np.asarray(mask, dtype=bool).reshape(6)
+            target = np.asarray(target, dtype=np.float64).reshape(6)
+            if np.any(mask):
+                if not np.all(np.isfinite(target[mask])):
+                    raise InputError("stress_control targets must be finite")
+                ctrl = (mask, target)
+        opt = self.options
+        c = self.committed
+        status = RVEStatus()
+        self.stats["updates"] += 1
+        self._trial = None
+        p = np.ones(6, dtype=bool) if ctrl is None else ~ctrl[0]
+        d_e = np.where(p, e_new - c.macro_strain, 0.0)
+        n_split = 1
+        if opt.max_strain_increment is not None:
+            n_split = max(1, int(math.ceil(float(np.max(np.abs(d_e))) / opt.max_strain_increment - 1e-12)))
+        step = 1.0 / n_split
+        min_step = step / 2 ** opt.max_cuts
+        done = 0.0
+        start, q_start, e_start, s_start = c.facets, c.q, c.macro_strain, c.stress
+        result = None
+        while done < 1.0 - 1e-14:
+            frac = 1.0 if done + step >= 1.0 - 1e-12 else done + step
+            e_target = c.macro_strain + frac * d_e
+            sub_ctrl = None
+            if ctrl is not None:
+                u = ctrl[0]
+                sigma_target = c.stress + frac * (ctrl[1] - c.stress)
+                sub_ctrl = (u, sigma_target)
+                e_target = self._predict(e_target, e_start, s_start, u, sigma_target)
+            out = self._buffers[0] if start is not self._buffers[0] else self._buffers[1]
+            q0 = q_start + c.modes @ (e_target - e_start) if c.modes is not None else q_start.copy()
+            result = self._equilibrate(start, q0, e_target, out, status, sub_ctrl)
+            self._toggles = self._branch = self._hold = None
+            if result.ok:
+                status.substeps += 1
+                done = frac
+                result.start = start
+                start, q_start, e_start = out, result.q, result.e
+                s_start = mandel_from_tensor(0.5 * (self.ws.sigma_full + self.ws.sigma_full.T)) / self.ops.volume
+                continue
+            step *= 0.5
+            status.cuts += 1
+            if step < min_step * (1.0 - 1e-12):
+                status.reason = (f"no convergence after {opt.max_cuts} bisections (smallest sub-increment "
+                                 f"{min_step:.3g} of the increment): {result.reason}")
+                self.stats["iterations"] += status.iterations
+                self.stats["factorizations"] += status.factorizations
+                skew, ratio = _skew(c.stress_full)
+                return RVEResponse(stress=c.stress.copy(), tangent=c.tangent.copy(), status=status,
+                                   trial=None, skew=skew, skew_ratio=ratio, strain=c.macro_strain.copy())
+        trial = self._finish(result, start, result.e, status)
+        trial.substeps = status.substeps
+        status.converged = True
+        self.stats["iterations"] += status.iterations
+        self.stats["factorizations"] += status.factorizations
+        self._trial = trial
+        skew, ratio = _skew(trial.stress_full)
+        return RVEResponse(stress=trial.stress.copy(), tangent=trial.tangent.copy(), status=status, trial=trial,
+                           skew=skew, skew_ratio=ratio, strain=trial.macro_strain.copy())
+
+    def advance(self) -> None:
+        """Commit the trial state of the last successful update."""
+        if self._trial is None:
+            raise InputError("advance(): no converged trial state (call update() first; a failed update "
+                             "cannot be committed)")
+        self.committed.copy_from(self._trial)
+        self._trial = None
+
+    def revert(self) -> None:
+        """Drop the trial state; the committed state is unchanged."""
+        self._trial = None
+
+    # ------------------------------------------------------------------ internals
+    def _predict(self, e, e_start, s_start, u, sigma_target):
+        """Stress-controlled strains extrapolated with the committed tangent."""
+        c = self.committed.tangent
+        p = ~u
+        out = e.copy()
+        rhs = (sigma_target[u] - s_start[u]) - c[np.ix_(u, p)] @ (e[p] - e_start[p])
+        try:
+            out[u] = e_start[u] + np.linalg.solve(c[np.ix_(u, u)], rhs)
+        except np.linalg.LinAlgError:
+            out[u] = e_start[u]
+        return out
+
+    def _evaluate(self, q, e, start: FacetState, out: FacetState, want_k: bool, want_macro: bool = False,
+                  track: bool = True):
+        """Facet update from ``start`` into ``out`` and assembly; returns scaled (‖r‖, ‖f‖).
+
+        With ``track``, facets whose branch (ε_N > 0 or not) flips between tracked evaluations
+        are counted; after ``HOLD_AFTER_TOGGLES`` flips a facet is held on the compressive
+        branch for the rest of the sub-increment (``facet_update.update_rve_facets``)."""
+        ops, ws = self.ops, self.ws
+        t = want_k or want_macro
+        ops.kinematics(q, e, ws, derivatives=t)
+        update_rve_facets(self.params, ws.strain, ws.eps_v, ops.length, ops.area, start, out,
+                          ws.tangent if t else None, ws.dstress_dvol if t else None, self._hold)
+        ops.assemble(out.stress, ws.tangent, ws.dstress_dvol, ws, want_k, want_macro)
+        if track and self._toggles is not None:
+            branch = ws.strain[:, 0] > 0.0
+            if self._branch is not None:
+                flipped = branch != self._branch
+                self._toggles += flipped
+                new = np.nonzero(flipped & (self._toggles == HOLD_AFTER_TOGGLES))[0]
+                if new.size:                 # hold those whose law really jumps at ε_N = 0
+                    jump = branch_jump(self.params, _subset(start, new), ws.strain[new], ws.eps_v[new],
+                                       ops.length[new], ops.area[new])
+                    new = new[jump > HOLD_JUMP_TOLERANCE * self._stress_ref]
+                    if new.size:
+                        if self._hold is None:
+                            self._hold = np.zeros(ops.n_facets, dtype=bool)
+                        self._hold[new] = True
+            self._branch = branch
+        s = self._dof_scale
+        return float(np.linalg.norm(ws.residual * s)), float(np.linalg.norm(ws.force_scale * s))
+
+    def _factor(self, status):
+        status.factorizations += 1
+        return make_factorization(self.ops.csc(self.ws.k_data), self.options.backend)
+
+    def _measure(self, rn, fn, ctrl):
+        """(merit, relative residual, stress error, stress scale) of the current evaluation."""
+        rel = rn / fn if fn > 0.0 else (0.0 if rn == 0.0 else math.inf)
+        if ctrl is None:
+            return rel, rel, 0.0, 1.0
+        sig = mandel_from_tensor(0.5 * (self.ws.sigma_full + self.ws.sigma_full.T)) / self.ops.volume
+        scale = max(self._stress_ref, float(np.max(np.abs(sig))))
+        err = float(np.max(np.abs(sig[ctrl[0]] - ctrl[1][ctrl[0]])))
+        return math.hypot(rel, err / scale), rel, err, scale
+
+    def _stress_residual(self, ctrl):
+        """V (σ_u − σ*_u), N·mm."""
+        ws, v = self.ws, self.ops.volume
+        sig = mandel_from_tensor(0.5 * (ws.sigma_full + ws.sigma_full.T)) / v
+        u = ctrl[0]
+        return v * (sig[u] - ctrl[1][u])
+
+    def _correction(self, lu, ctrl, modes, c_ref, k_mf):
+        """(dq, dE_u) from the bordered system with the given factorization and macro blocks.
+
+        ``modes`` (= −K⁻¹K_fM), ``c_ref`` (C) and ``k_mf`` (K_Mf) belong to the same matrix as
+        ``lu`` (the consistent one for Newton, a reference state otherwise)."""
+        ws = self.ws
+        dq0 = -lu.solve(ws.residual)
+        if ctrl is None:
+            return dq0, None
+        u = ctrl[0]
+        xu = modes[:, u]
+        s = self.ops.volume * c_ref[np.ix_(u, u)]
+        rhs = -self._stress_residual(ctrl) - k_mf[u, :] @ dq0
+        de = np.linalg.solve(s, rhs)
+        return dq0 + xu @ de, de
+
+    def _equilibrate(self, start, q0, e0, out, status, ctrl=None) -> "_Equilibrium":
+        """Solve one (sub-)increment from the facet state ``start`` into ``out``.
+
+        Unknowns: the fluctuations q and, under ``ctrl``, the stress-controlled strains E_u.
+        Three kinds of corrections (see :class:`SolverOptions` for when each is used):
+
+        * ``reuse``: the committed factorization and macro blocks, Anderson-mixed;
+        * ``newton``: the consistent K_ff (and K_fM, K_Mf, K_MM), backtracking step (Armijo);
+        * ``elastic``: as ``reuse`` with the elastic operators. The LDPM facet law is only
+          piecewise smooth (its stress jumps where a damaged facet crosses ε_N = 0, and where
+          a sliding facet re-enters the tensile branch), so Newton can cycle; the elastic
+          matrix bounds every secant stiffness, and its iterations are the robust fallback.
+        """
+        opt = self.options
+        tol = opt.tolerance
+        c = self.committed
+        el = self.elastic_ops
+        q = np.array(q0, dtype=np.float64)
+        e = np.array(e0, dtype=np.float64)
+        u = None if ctrl is None else ctrl[0]
+        nq = q.size
+        if opt.method == "newton":
+            mode = "newton"
+        elif opt.method == "initial_stiffness" or c.factorization is None:
+            mode = "elastic"
+        else:
+            mode = "reuse"
+        self._toggles = np.zeros(self.ops.n_facets, dtype=np.int64)
+        self._branch = None
+        self._hold = None
+        hist = []
+        status.residual_history.append(hist)
+        kinds = []
+        status.corrections.append(kinds)
+        want_macro = ctrl is not None
+        have_k = mode == "newton"
+        rn, fn = self._evaluate(q, e, start, out, want_k=have_k, want_macro=have_k and want_macro)
+        lu_last = None
+        lu_data = None
+        mixer = _Anderson(opt.anderson_depth)
+        slow = 0
+        seg_start = 0                        # first residual of the current kind of iteration
+        recent: list = []                    # (merit, q, E, σ) of the last iterates
+
+        def pack(q_, e_):
+            return q_ if u is None else np.concatenate([q_, e_[u]])
+
+        def unpack(z):
+            if u is None:
+                return z, e
+            e_ = e.copy()
+            e_[u] = z[nq:]
+            return z[:nq], e_
+
+        for it in range(opt.max_iterations + 1):
+            merit, rel, err, scale = self._measure(rn, fn, ctrl)
+            hist.append(merit)
+            if not math.isfinite(merit):
+                return _Equilibrium(False, q, e, None, None, False, "non-finite residual")
+            stress_ok = ctrl is None or err <= opt.stress_tolerance * scale
+            if (rn <= tol * fn or rn == 0.0) and stress_ok:
+                return self._done(_Equilibrium(True, q, e, lu_last, lu_data, have_k, ""), status)
+            if it == opt.max_iterations:
+                break
+            recent.append((merit, q, e, self.ws.sigma_full / self.ops.volume, err))
+            if len(recent) > STALL_WINDOW:
+                recent.pop(0)
+            seg = hist[seg_start:]
+            if len(seg) > STALL_WINDOW and min(seg[-STALL_WINDOW:]) > 0.5 * min(seg[:-STALL_WINDOW]):
+                if mode == "elastic":
+                    sig = np.array([r[3] for r in recent])
+                    spread = float(np.max(np.ptp(sig, axis=0)))
+                    sc = max(float(np.max(np.abs(sig))), self._stress_ref)
+                    best = min(recent, key=lambda r: r[0])
+                    if (opt.stagnation_tolerance is not None and spread <= opt.stagnation_tolerance * sc
+                            and best[4] <= 2.0 * spread + opt.stress_tolerance * sc):
+                        q, e = best[1], best[2]
+                        rn, fn = self._evaluate(q, e, start, out, want_k=False, track=False)
+                        hist.append(self._measure(rn, fn, ctrl)[0])
+                        status.approximate = True
+                        status.stress_spread = max(status.stress_spread, spread)
+                        status.accepted_residual = max(status.accepted_residual, rn / fn if fn > 0 else 0.0)
+                        return self._done(_Equilibrium(True, q, e, None, None, False, ""), status)
+                    return _Equilibrium(False, q, e, None, None, False,
+                                        f"stagnation at relative residual {rel:.3e} (tolerance {tol:.1e}); "
+                                        f"homogenized stress spread {spread:.3e} MPa")
+                mode = "elastic"             # stagnating Newton or reuse iterations: fall back
+                mixer.reset()
+                slow = 0
+                seg_start = len(hist) - 1
+            if mode != "newton" and len(hist) >= 2:
+                slow = slow + 1 if hist[-1] > opt.contraction * hist[-2] else 0
+                if hist[-1] > hist[-2]:       # the mixing made it worse: restart it
+                    mixer.reset()
+                if mode == "reuse" and (slow >= 2 or hist[-1] > hist[0]):
+                    mode = "newton"
+            if mode == "newton":
+                if not have_k:
+                    rn, fn = self._evaluate(q, e, start, out, want_k=True, want_macro=want_macro, track=False)
+                lu_last = self._factor(status)
+                lu_data = self.ws.k_data.copy()
+                if ctrl is None:
+                    dq, de = self._correction(lu_last, None, None, None, None)
+                else:
+                    ws = self.ws
+                    modes = -lu_last.solve(ws.k_fm)
+                    c_now = (ws.k_mm + ws.k_mf @ modes) / self.ops.volume
+                    dq, de = self._correction(lu_last, ctrl, modes, c_now, ws.k_mf)
+                status.iterations += 1
+                kinds.append("N")
+                q_old, e_old = q, e
+                m_old = merit
+
+                def trial(sv, with_k):
+                    q_t = q_old + sv * dq
+                    e_t = e_old.copy()
+                    if de is not None:
+                        e_t[u] += sv * de
+                    rn_t, fn_t = self._evaluate(q_t, e_t, start, out, want_k=with_k,
+                                                want_macro=with_k and want_macro, track=with_k)
+                    return q_t, e_t, rn_t, fn_t
+
+                q, e, rn_new, fn_new = trial(1.0, True)
+                have_k = True
+                m_new = self._measure(rn_new, fn_new, ctrl)[0]
+                accept = math.isfinite(m_new) and (m_new <= (1.0 - 1e-4) * m_old or rn_new <= tol * fn_new)
+                if not accept and opt.line_search:
+                    sv = 1.0
+                    for _ in range(opt.max_line_search):
+                        sv *= 0.5
+                        status.line_search_steps += 1
+                        _, _, rs, fs = trial(sv, False)
+                        ms = self._measure(rs, fs, ctrl)[0]
+                        if math.isfinite(ms) and ms <= (1.0 - 1e-4 * sv) * m_old:
+                            accept = True
+                            break
+                    if accept:
+                        q, e, rn_new, fn_new = trial(sv, True)
+                if not accept:           # no descent along the Newton direction: fall back
+                    q, e = q_old, e_old
+                    rn, fn = self._evaluate(q, e, start, out, want_k=False, track=False)
+                    have_k = False
+                    mode = "elastic"
+                    mixer.reset()
+                    slow = 0
+                    seg_start = len(hist)
+                    continue
+                rn, fn = rn_new, fn_new
+            else:
+                if mode == "reuse":
+                    dq, de = self._correction(c.factorization, ctrl, c.modes, c.tangent, c.k_mf)
+                else:
+                    dq, de = self._correction(el.factorization, ctrl, el.modes, el.tangent, el.k_mf)
+                status.iterations += 1
+                kinds.append("R" if mode == "reuse" else "E")
+                z = pack(q, e)
+                f = dq if de is None else np.concatenate([dq, de])
+                q, e = unpack(z + mixer.step(z, f))
+                rn, fn = self._evaluate(q, e, start, out, want_k=False)
+                have_k = False
+        return _Equilibrium(False, q, e, None, None, False,
+                            f"{opt.max_iterations} iterations, relative residual {hist[-1]:.3e} > tolerance {tol:.1e}")
+
+    def _done(self, result: "_Equilibrium", status) -> "_Equilibrium":
+        """Record the held facets of a converged sub-increment (needed to re-run the law)."""
+        result.hold = self._hold
+        if self._hold is not None:
+            status.held_facets = max(status.held_facets, int(np.count_nonzero(self._hold)))
+        self._toggles = self._branch = self._hold = None
+        return result
+
+    def _finish(self, result: "_Equilibrium", facets: FacetState, e, status) -> RVEState:
+        """Stress, tangent and modes at the converged state; returns the trial state.
+
+        The workspace holds the kinematics and the residual assembly at the converged (q, E)
+        (the last evaluation). If it has no facet tangents yet, the facet law is re-run from the
+        sub-increment start (bitwise the same trial state) with tangents. An all-elastic state
+        reuses C_el and the elastic modes; otherwise K_ff and the macro blocks are assembled
+        and K_ff is factorized, unless the last Newton factorization is of the same matrix.
+        """
+        opt, ops, ws = self.options, self.ops, self.ws
+        q = result.q
+        stress_full = ws.sigma_full / ops.volume
+        stress = mandel_from_tensor(0.5 * (stress_full + stress_full.T))
+        common = dict(macro_strain=np.array(e, dtype=np.float64), q=q, facets=facets, stress=stress,
+                      stress_full=stress_full)
+        if not opt.compute_tangent:
+            c = self.committed
+            return RVEState(**common, tangent=c.tangent.copy(), modes=None, factorization=None, elastic=False,
+                            k_mf=None)
+        start = result.start
+        if not result.have_k:
+            ops.kinematics(q, e, ws, derivatives=True)
+            update_rve_facets(self.params, ws.strain, ws.eps_v, ops.length, ops.area, start, facets,
+                              ws.tangent, ws.dstress_dvol, result.hold)
+        if _is_elastic(ws.tangent, ws.dstress_dvol, self._e0, self._et, ELASTIC_TOLERANCE):
+            el = self.elastic_ops
+            return RVEState(**common, tangent=el.tangent.copy(), modes=el.modes.copy(), factorization=None,
+                            elastic=True, k_mf=el.k_mf.copy())
+        ops.assemble(facets.stress, ws.tangent, ws.dstress_dvol, ws, not result.have_k, True)
+        lu = None
+        if result.have_k and result.lu is not None and result.lu_data is not None:
+            scale = float(np.max(np.abs(ws.k_data)))
+            if float(np.max(np.abs(ws.k_data - result.lu_data))) <= TANGENT_REUSE_TOLERANCE * scale:
+                lu = result.lu       # the last Newton matrix is (to round-off) the converged one
+        if lu is None:
+            lu = self._factor(status)
+        modes = -lu.solve(ws.k_fm)
+        tangent = (ws.k_mm + ws.k_mf @ modes) / ops.volume
+        return RVEState(**common, tangent=tangent, modes=np.ascontiguousarray(modes),
+                        factorization=lu if opt.keep_factorization else None, elastic=False,
+                        k_mf=ws.k_mf.copy())
+
+
+@dataclass
+class _Equilibrium:
+    """Result of one sub-increment solve (internal)."""
+
+    ok: bool
+    q: np.ndarray
+    e: np.ndarray
+    lu: object
+    lu_data: np.ndarray | None
+    have_k: bool
+    reason: str
+    start: FacetState | None = None
+    hold: np.ndarray | None = None
+
+
+class _Anderson:
+    """Anderson mixing (type II) of the fixed-point iteration q ← q + f(q), f = −M⁻¹ r(q)."""
+
+    def __init__(self, depth: int):
+        self.depth = int(depth)
+        self.reset()
+
+    def reset(self) -> None:
+        self.d_q, self.d_f = [], []
+        self.q_prev = self.f_prev = None
+
+    def step(self, q, f) -> np.ndarray:
+        """The mixed correction for the current iterate q and its plain correction f."""
+        out = f
+        if self.depth > 0 and self.f_prev is not None:
+            self.d_q.append(q - self.q_prev)
+            self.d_f.append(f - self.f_prev)
+            if len(self.d_q) > self.depth:
+                self.d_q.pop(0)
+                self.d_f.pop(0)
+            d_f = np.column_stack(self.d_f)
+            d_q = np.column_stack(self.d_q)
+            gamma = np.linalg.lstsq(d_f, f, rcond=1e-12)[0]
+            out = f - (d_q + d_f) @ gamma
+        self.q_prev, self.f_prev = q, f
+        return out
