@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""The ``hcg-fe2`` command line: generate, import-workbench, info, export-vtk.
+"""The ``hcg-fe2`` command line: generate, import-workbench, info, export-vtk, run, rve, fe2.
 
 Owns argument parsing and the printed summaries; the work is done by library functions.
 Every subcommand validates its input before any work and exits with status 2 and a one-line
@@ -214,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (testing)")
     r.set_defaults(func=_cmd_run)
 
+    from hcg_fe2.fe2.run import add_subparser as _add_fe2
+    from hcg_fe2.rve.run import add_cli as _add_rve
+
+    _add_rve(sub)
+    _add_fe2(sub)
+
     i = sub.add_parser("info", help="print the summary of a specimen HDF5 file")
     i.add_argument("file")
     i.set_defaults(func=_cmd_info)
@@ -231,11 +237,13 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     comm = None
-    if args.command == "run":
+    long_run = args.command in ("run", "rve", "fe2")
+    if long_run:
         from mpi4py import MPI
 
         comm = MPI.COMM_WORLD
-    setup_logging(args.log_level if args.command != "run" or args.log_level != "WARNING" else "INFO", comm)
+    # long runs report progress (INFO, rank 0) unless a level is given explicitly
+    setup_logging("INFO" if long_run and args.log_level == "WARNING" else args.log_level, comm)
     try:
         return int(args.func(args) or 0)
     except InputError as err:

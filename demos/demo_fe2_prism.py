@@ -1,0 +1,136 @@
+# SPDX-License-Identifier: MIT
+# # FE² vs discrete LDPM: a prism in uniaxial tension and in compression (run with mpirun -n 2)
+#
+# The 50 × 50 × 100 mm prism of the benchmark mix (facet preset A), fixed ends, loaded by the
+# top-face displacement, is computed twice per load case:
+#
+# * **FE²** (``hcg-fe2 fe2``, configs ``demos/configs/fe2_prism_{tension,compression}.toml``):
+#   P1 tetrahedra on DOLFINx, one periodic LDPM RVE (L = 50 mm, ~85 particles) per Gauss point,
+#   activated adaptively when its elastic facet stresses approach the facet strength;
+# * **discrete LDPM** (``hcg-fe2 run``): a generated prism of the same size, mix and material,
+#   explicit dynamics with a slow velocity ramp (quasi-static).
+#
+# Both load–displacement curves go on one PNG per case, with the wall times.
+#
+# ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
+# writes results/demo_fe2/{fe2_tension, fe2_compression, discrete_tension, discrete_compression}/
+# (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and ``summary.json``. The default macro
+# mesh (element size 50 mm, 42 tetrahedra) and 8 increments keep the demo to a few minutes on 2
+# cores; ``--element-size 25 --steps 15`` is the configuration of the shipped configs.
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from hcg_fe2.log import setup_logging
+
+CONFIGS = Path(__file__).parent / "configs"
+SIZE = (50.0, 50.0, 100.0)
+AREA = SIZE[0] * SIZE[1]
+CASES = {"tension": {"u_max": 0.03, "duration": 0.02},
+         "compression": {"u_max": -0.3, "duration": 0.02}}
+
+
+def discrete_config(case: str, seed: int) -> dict:
+    """Discrete LDPM prism test with fixed ends matching the FE² config (velocity ramp)."""
+    c = CASES[case]
+    ramp = 0.1 * c["duration"]
+    velocity = c["u_max"] / (c["duration"] - ramp / 2)
+    fixed = {k: 0.0 for k in ("ux", "uy", "uz", "rx", "ry", "rz")}
+    top = dict(fixed)
+    top["uz"] = {"type": "velocity_ramp", "velocity": velocity, "ramp_time": ramp}
+    return {"title": f"discrete LDPM prism 50x50x100, {case}",
+            "specimen": {"generate": {"mix": "benchmark", "shape": "prism", "size": list(SIZE), "seed": seed}},
+            "material": {"preset": "A"},
+            "solver": {"duration": c["duration"], "time_step_factor": 0.9},
+            "sets": {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": SIZE[2]}},
+            "bc": [{"set": "bottom", **fixed}, {"set": "top", **top}],
+            "output": {"every": 100, "progress_every": 0, "fields_every": 0}}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="FE² vs discrete LDPM on a prism in tension and compression")
+    p.add_argument("--outdir", default="results/demo_fe2")
+    p.add_argument("--element-size", type=float, default=50.0, help="macro element size, mm")
+    p.add_argument("--steps", type=int, default=8, help="FE² load increments")
+    p.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    p.add_argument("--skip-discrete", action="store_true")
+    p.add_argument("--seed", type=int, default=0, help="seed of the RVE and of the discrete specimen")
+    args = p.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    setup_logging("INFO", comm)
+    from hcg_fe2.discrete.run import read_history as read_discrete
+    from hcg_fe2.discrete.run import resolve_config as resolve_discrete
+    from hcg_fe2.discrete.run import run as run_discrete
+    from hcg_fe2.fe2.run import read_history, resolve_config, run
+
+    out = Path(args.outdir)
+    results = {}
+    for case in args.cases:
+        overrides = [f"mesh.element_size={args.element_size}", f"load.steps={args.steps}",
+                     f"material.rve.seed={args.seed}", "output.checkpoint_every=0"]
+        cfg = resolve_config(CONFIGS / f"fe2_prism_{case}.toml", overrides)
+        comm.barrier()
+        t0 = time.perf_counter()
+        s = run(cfg, out / f"fe2_{case}", comm)
+        fe2_wall = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+        res = {"fe2_wall_s": fe2_wall, "fe2_steps": s.steps, "fe2_completed": s.completed,
+               "fe2_rve_solves": s.rve_solves, "fe2_active_fraction": s.active_fraction}
+        if not args.skip_discrete:
+            dcfg = resolve_discrete(config=discrete_config(case, args.seed))
+            comm.barrier()
+            t0 = time.perf_counter()
+            d = run_discrete(dcfg, out / f"discrete_{case}", comm)
+            res["discrete_wall_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+            res["discrete_steps"] = d.steps
+        results[case] = res
+    if comm.rank != 0:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4.2), squeeze=False)
+    for ax, (case, res) in zip(axes[0], results.items()):
+        sign = 1.0 if CASES[case]["u_max"] > 0 else -1.0
+        h = read_history(out / f"fe2_{case}" / "history.csv")
+        eps = np.concatenate([[0], sign * h["top.uz_mm"] / SIZE[2]])
+        sig = np.concatenate([[0], sign * h["top.Fz_N"] / AREA])
+        ax.plot(1e3 * eps, sig, "o-", ms=3, label=f"FE² ({res['fe2_wall_s']:.0f} s)")
+        res["fe2_peak_MPa"] = float(sig.max())
+        if "discrete_wall_s" in res:
+            g = read_discrete(out / f"discrete_{case}" / "history.csv")
+            e_d = sign * g["top.uz_mm"] / SIZE[2]
+            s_d = sign * g["top.Fz_N"] / AREA
+            ax.plot(1e3 * e_d, s_d, "-", label=f"discrete LDPM ({res['discrete_wall_s']:.0f} s)")
+            res["discrete_peak_MPa"] = float(s_d.max())
+            res["wall_time_ratio_fe2_over_discrete"] = res["fe2_wall_s"] / res["discrete_wall_s"]
+        ax.set_xlabel("strain |u|/100 [‰]")
+        ax.set_ylabel("nominal stress |F|/2500 [MPa]")
+        ax.set_title(f"prism 50×50×100, {case} ({comm.size} ranks)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    from hcg_fe2.io.atomic import atomic_path, atomic_write_text
+
+    with atomic_path(out / "fe2_vs_discrete.png") as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+    atomic_write_text(out / "summary.json", json.dumps(results, indent=2))
+    for case, res in results.items():
+        line = f"{case}: FE² {res['fe2_wall_s']:.1f} s, peak {res['fe2_peak_MPa']:.2f} MPa"
+        if "discrete_wall_s" in res:
+            line += (f"; discrete {res['discrete_wall_s']:.1f} s, peak {res['discrete_peak_MPa']:.2f} MPa; "
+                     f"wall-time ratio FE²/discrete {res['wall_time_ratio_fe2_over_discrete']:.2f}")
+        print(line)
+    print(f"plot: {out / 'fe2_vs_discrete.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,392 @@
+# SPDX-License-Identifier: MIT
+"""RVE-backed Gauss-point materials of FE²: one periodic LDPM RVE per Gauss point.
+
+Owns the link between the material contract (``hcg_fe2.fe2.material``) and the periodic RVE
+solver (``hcg_fe2.rve.solver.PeriodicRVESolver``):
+
+* :class:`RVESpec` — what an RVE is: mix (fine-scale, or the coarse-grained mix of a CG
+  surrogate: same class), box length, facet material, seed, number of geometry realizations
+  and the RVE solver options;
+* :class:`RVELibrary` — the geometry realizations of a spec and everything that depends only
+  on the geometry: operators, elastic factorization and condensed elastic tangent
+  ``C_el``, the linear map ``E → elastic facet tractions`` of the activation indicator. Built
+  lazily and cached per process (each rank builds the same realizations deterministically).
+  Realization of a point: ``realizations = 1`` — one geometry with ``seed`` for every point;
+  ``K > 1`` — point with global cell c uses realization ``point_seed(seed, c) mod K``;
+  ``"per_point"`` — its own geometry with seed ``point_seed(seed, c)``
+  (``SeedSequence(seed, spawn_key=(c,))``). Either way the RVE of a point depends only on its
+  global cell index, not on the number of ranks;
+* :class:`RVEMaterial` — a periodic RVE per point, created when the point is first evaluated
+  (so inactive points of an :class:`~hcg_fe2.fe2.material.AdaptiveMaterial` cost no memory);
+  evaluation at the committed strain returns the committed response without a solve;
+* :func:`homogenized_elastic` and :func:`make_rve_material` (plain or adaptive).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.fe2.material import (AdaptiveMaterial, FacetStressIndicator, GaussPointMaterial,
+                                  LDPMHomogenizedElastic, point_seed)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["RVESpec", "RVELibrary", "RVEMaterial", "homogenized_elastic", "make_rve_material",
+           "realization_seed"]
+
+_GEOMETRY_CACHE: dict = {}
+
+
+def realization_seed(seed: int, j: int) -> int:
+    """Geometry seed of realization j of a pool (``SeedSequence(seed, spawn_key=(j, 1))``)."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(int(j), 1))
+    return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
+
+
+@dataclass(frozen=True)
+class RVESpec:
+    """Definition of the RVEs of an FE² run.
+
+    Attributes:
+        mix: ``MixDesign`` (fine-scale or coarse-grained).
+        material: ``FacetMaterial`` of the facets.
+        box_length: cube edge L, mm (≥ 4 da).
+        seed: run seed (≥ 0).
+        realizations: 1 (one shared geometry), K > 1 (a pool) or ``"per_point"``.
+        solver: options of ``PeriodicRVESolver`` ({name: value}, see ``SolverOptions``).
+    """
+
+    mix: object
+    material: object
+    box_length: float = 50.0
+    seed: int = 0
+    realizations: object = 1
+    solver: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        require_positive("rve.box_length", self.box_length, "mm")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise InputError(f"rve.seed = {self.seed!r} must be an integer >= 0")
+        r = self.realizations
+        if r != "per_point" and (isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1):
+            raise InputError(f"rve.realizations = {r!r} must be an integer >= 1 or 'per_point'")
+        from hcg_fe2.rve.solver import SolverOptions
+
+        SolverOptions.from_dict(dict(self.solver))  # validates
+
+    def geometry_key(self, global_cell: int):
+        """(geometry seed) of the RVE at a global cell."""
+        if self.realizations == "per_point":
+            return point_seed(self.seed, global_cell)
+        if self.realizations == 1:
+            return int(self.seed)
+        return realization_seed(self.seed, point_seed(self.seed, global_cell) % int(self.realizations))
+
+    def describe(self) -> dict:
+        return {"mix": self.mix.to_dict() if hasattr(self.mix, "to_dict") else str(self.mix),
+                "material": self.material.to_dict() if hasattr(self.material, "to_dict") else str(self.material),
+                "box_length_mm": float(self.box_length), "seed": int(self.seed),
+                "realizations": self.realizations, "solver": dict(self.solver)}
+
+
+@dataclass
+class _Realization:
+    ops: object
+    elastic: object
+    stress_map: np.ndarray
+    tensile: np.ndarray
+    shear: np.ndarray
+    summary: dict
+
+
+class RVELibrary:
+    """Geometry realizations of an :class:`RVESpec` with their elastic data (lazy, cached).
+
+    Args:
+        spec: :class:`RVESpec`.
+    """
+
+    def __init__(self, spec: RVESpec):
+        self.spec = spec
+        self._mix_key = json.dumps(spec.describe()["mix"], sort_keys=True, default=str)
+        self.build_time = 0.0
+
+    def realization(self, geometry_seed: int) -> _Realization:
+        """The realization with this geometry seed (built on first use)."""
+        key = (self._mix_key, float(self.spec.box_length), int(geometry_seed),
+               float(self.spec.material.normal_modulus), float(self.spec.material.shear_normal_coupling),
+               float(self.spec.material.tensile_strength), float(self.spec.material.shear_tensile_strength_ratio),
+               float(self.spec.material.tensile_characteristic_length))
+        if key not in _GEOMETRY_CACHE:
+            t0 = time.perf_counter()
+            from hcg_fe2.geometry.periodic import generate_periodic_rve
+            from hcg_fe2.rve.operators import RVEOperators
+
+            rve = generate_periodic_rve(self.spec.mix, float(self.spec.box_length), int(geometry_seed))
+            ops = RVEOperators(rve)
+            el = ops.elastic(self.spec.material)
+            smap = _elastic_facet_stress_map(ops, el, self.spec.material)
+            st, ss = _facet_strengths(ops, self.spec.material)
+            _GEOMETRY_CACHE[key] = _Realization(ops, el, smap, st, ss, rve.summary())
+            dt = time.perf_counter() - t0
+            self.build_time += dt
+            log.debug("RVE realization seed %d: %d particles, %d facets (%.1f s)", geometry_seed,
+                      ops.n_nodes, ops.n_facets, dt)
+        return _GEOMETRY_CACHE[key]
+
+    def of_cell(self, global_cell: int) -> _Realization:
+        return self.realization(self.spec.geometry_key(global_cell))
+
+    def elastic_tangents(self, global_index) -> np.ndarray:
+        """(6, 6) if all points share one geometry, else (n, 6, 6) condensed elastic tangents."""
+        if self.spec.realizations == 1:
+            return self.realization(self.spec.seed).elastic.tangent.copy()
+        return np.array([self.of_cell(int(c)).elastic.tangent for c in global_index]).reshape(-1, 6, 6)
+
+    def indicator(self, global_index) -> FacetStressIndicator:
+        """Facet-stress activation indicator for points with these global cells (local order)."""
+        m = self.spec.material
+        if self.spec.realizations == 1:
+            r = self.realization(self.spec.seed)
+            return FacetStressIndicator(r.stress_map, r.tensile, r.shear, m.compressive_yield_stress)
+        gi = np.asarray(global_index, np.int64)
+        return _PerPointIndicator(self, gi, m.compressive_yield_stress)
+
+
+class _PerPointIndicator:
+    def __init__(self, library, global_index, sc):
+        self.library, self.global_index, self.sc = library, global_index, float(sc)
+
+    def __call__(self, strain, points):
+        out = np.zeros(strain.shape[0])
+        for i, p in enumerate(points):
+            r = self.library.of_cell(int(self.global_index[p]))
+            t = np.einsum("fac,c->fa", r.stress_map, strain[i])
+            out[i] = FacetStressIndicator.facet_ratio(t, r.tensile, r.shear, self.sc).max()
+        return out
+
+
+def _elastic_facet_stress_map(ops, el, material) -> np.ndarray:
+    """(F, 3, 6) elastic facet tractions per unit Mandel strain: D (P + G X)."""
+    ws = ops.workspace()
+    out = np.zeros((ops.n_facets, 3, 6))
+    d = np.array([1.0, material.shear_normal_coupling, material.shear_normal_coupling]) * material.normal_modulus
+    for c in range(6):
+        e = np.zeros(6)
+        e[c] = 1.0
+        ops.kinematics(np.ascontiguousarray(el.modes[:, c]), e, ws)
+        out[:, :, c] = ws.strain * d[None, :]
+    return out
+
+
+def _facet_strengths(ops, material):
+    """Per-facet tensile and shear strength (MPa) with the large-edge guard of the facet law."""
+    from hcg_fe2.ldpm.material import TENSILE_LENGTH_GUARD
+
+    st = np.full(ops.n_facets, float(material.tensile_strength))
+    lt = float(material.tensile_characteristic_length)
+    big = ops.length >= TENSILE_LENGTH_GUARD * lt
+    st[big] = st[big] * np.sqrt(TENSILE_LENGTH_GUARD * lt / ops.length[big])
+    return st, st * float(material.shear_tensile_strength_ratio)
+
+
+def homogenized_elastic(spec: RVESpec, global_cell: int | None = None) -> np.ndarray:
+    """(6, 6) condensed elastic tangent C_el of the RVE (of a global cell for pools), MPa."""
+    lib = RVELibrary(spec)
+    r = lib.realization(spec.seed) if global_cell is None else lib.of_cell(int(global_cell))
+    return r.elastic.tangent.copy()
+
+
+class RVEMaterial(GaussPointMaterial):
+    """A periodic LDPM RVE at every Gauss point (fine-scale or coarse-grained: same class).
+
+    The RVE of a point is created on its first evaluation (virgin state, elastic modes as the
+    predictor, so an RVE activated by :class:`AdaptiveMaterial` starts from the elastic
+    fluctuation ``q = X E``). A failed RVE solve gives ``ok = False`` for its point.
+
+    Args:
+        library: :class:`RVELibrary`.
+        n_points, global_index: see :class:`GaussPointMaterial`.
+
+    Attributes:
+        rve_solves: (n,) int64 RVE equilibrium solves per point (evaluations at the committed
+            strain reuse the committed response and are not solves).
+        rve_iterations: (n,) int64 RVE Newton corrections per point.
+        rve_time: wall time inside the RVE solver (s).
+    """
+
+    name = "rve"
+
+    def __init__(self, library: RVELibrary, n_points: int, global_index=None):
+        from hcg_fe2.rve.solver import SolverOptions
+
+        self.library = library
+        self.options = SolverOptions.from_dict(dict(library.spec.solver))
+        super().__init__(n_points, global_index)
+        self._solvers: dict = {}
+        self._workspaces: dict = {}
+        self._pending: set = set()   # points whose solver holds a trial state
+        self.rve_solves = np.zeros(self.n_points, np.int64)
+        self.rve_iterations = np.zeros(self.n_points, np.int64)
+        self.rve_time = 0.0
+        self.failures: list = []
+        self._C_el = library.elastic_tangents(self.global_index) if n_points else np.zeros((6, 6))
+
+    @property
+    def elastic_tangent(self):
+        return self._C_el
+
+    def solver(self, p: int):
+        """The RVE solver of point p (created if needed)."""
+        s = self._solvers.get(p)
+        if s is None:
+            from hcg_fe2.rve.solver import PeriodicRVESolver
+
+            key = self.library.spec.geometry_key(int(self.global_index[p]))
+            real = self.library.realization(key)
+            ws = self._workspaces.get(key)
+            if ws is None:
+                ws = self._workspaces[key] = real.ops.workspace()
+            s = PeriodicRVESolver(real.ops, self.library.spec.material, self.options, workspace=ws)
+            self._solvers[p] = s
+        return s
+
+    @property
+    def n_rves(self) -> int:
+        """RVEs allocated on this rank."""
+        return len(self._solvers)
+
+    def _evaluate(self, strain, state, points):
+        k = strain.shape[0]
+        stress = np.zeros((k, 6))
+        tangent = np.zeros((k, 6, 6))
+        ok = np.ones(k, bool)
+        new_pending = set()
+        for p in self._pending - set(int(x) for x in points):
+            self._solvers[p].revert()
+        t0 = time.perf_counter()
+        for i, p in enumerate(points):
+            p = int(p)
+            s = self.solver(p)
+            c = s.committed
+            if np.array_equal(strain[i], c.macro_strain):
+                s.revert()
+                stress[i], tangent[i] = c.stress, c.tangent
+                continue
+            try:
+                r = s.update(strain[i])
+            except Exception as exc:  # a broken RVE must fail its point, not the rank
+                log.warning("RVE at cell %d raised %s: %s", int(self.global_index[p]), type(exc).__name__, exc)
+                ok[i] = False
+                stress[i], tangent[i] = c.stress, c.tangent
+                continue
+            self.rve_solves[p] += 1
+            self.rve_iterations[p] += r.status.iterations
+            stress[i], tangent[i] = r.stress, r.tangent
+            if r.converged:
+                new_pending.add(p)
+            else:
+                ok[i] = False
+                self.failures.append((int(self.global_index[p]), r.status.reason))
+        self.rve_time += time.perf_counter() - t0
+        self._pending = new_pending
+        return stress, tangent, ok, {}
+
+    def advance(self) -> None:
+        super().advance()
+        for p in self._pending:
+            self._solvers[p].advance()
+        self._pending = set()
+
+    def revert(self) -> None:
+        super().revert()
+        for p in self._pending:
+            self._solvers[p].revert()
+        self._pending = set()
+
+    # ------------------------------------------------------------------ outputs / checkpoints
+    def cell_fields(self) -> dict:
+        n = self.n_points
+        diss = np.zeros(n)
+        opening = np.zeros(n)
+        dmg = np.zeros(n)
+        for p, s in self._solvers.items():
+            c = s.committed
+            ops = s.ops
+            diss[p] = float(np.sum(c.facets.dissipated_energy)) / ops.volume
+            opening[p] = float(np.max(c.facets.crack_opening)) if ops.n_facets else 0.0
+            m = self.library.spec.material
+            e0, a = m.normal_modulus, m.shear_normal_coupling
+            st, sg = c.facets.strain, c.facets.stress
+            eps_eff = np.sqrt(st[:, 0] ** 2 + a * (st[:, 1] ** 2 + st[:, 2] ** 2))
+            sig_eff = np.sqrt(sg[:, 0] ** 2 + (sg[:, 1] ** 2 + sg[:, 2] ** 2) / a)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                d = np.where(eps_eff > 1e-14, np.clip(1.0 - sig_eff / (e0 * eps_eff), 0.0, 1.0), 0.0)
+            dmg[p] = float(np.sum(d * ops.weight) / np.sum(ops.weight))
+        out = GaussPointMaterial.cell_fields(self)
+        out.update({"rve_dissipation_density_MPa": diss, "rve_max_crack_opening_mm": opening,
+                    "rve_mean_facet_damage": dmg})
+        return out
+
+    def _extra(self, p: int):
+        """Committed RVE state of point p as a dict of arrays (None if it has no RVE)."""
+        s = self._solvers.get(int(p))
+        if s is None:
+            return None
+        c = s.committed
+        f = c.facets
+        return {"macro_strain": c.macro_strain.copy(), "q": c.q.copy(), "stress": c.stress, "stress_full": c.stress_full,
+                "tangent": c.tangent, "modes": c.modes, "elastic": c.elastic,
+                "facets": {k: getattr(f, k) for k in ("strain", "stress", "max_normal_strain", "max_shear_strain",
+                                                      "internal_work", "dissipated_energy", "crack_opening")}}
+
+    def _restore_extra(self, p: int, data) -> None:
+        """Set the committed RVE state of point p from :meth:`_extra` data.
+
+        The iteration matrix of the next increment is the elastic factorization (the stored
+        LU is not checkpointed), so a restarted run equals the uninterrupted one to the RVE
+        tolerance.
+        """
+        if data is None:
+            self._solvers.pop(int(p), None)
+            return
+        s = self.solver(int(p))
+        c = s.committed
+        np.copyto(c.macro_strain, data["macro_strain"])
+        np.copyto(c.q, data["q"])
+        np.copyto(c.stress, data["stress"])
+        np.copyto(c.stress_full, data["stress_full"])
+        np.copyto(c.tangent, data["tangent"])
+        c.modes = None if data["modes"] is None else np.array(data["modes"])
+        c.elastic = bool(data["elastic"])
+        c.factorization = None
+        for k, v in data["facets"].items():
+            np.copyto(getattr(c.facets, k), v)
+
+    def statistics(self) -> dict:
+        s = super().statistics()
+        s.update({"rves": self.n_rves, "rve_solves": int(self.rve_solves.sum()),
+                  "rve_iterations": int(self.rve_iterations.sum()), "rve_time_s": self.rve_time})
+        return s
+
+
+def make_rve_material(spec: RVESpec, n_points: int, global_index, adaptive_threshold: float | None = 0.8):
+    """RVE material for the points of a rank, adaptive unless ``adaptive_threshold`` is None.
+
+    Args:
+        spec: :class:`RVESpec`.
+        n_points, global_index: points of this rank.
+        adaptive_threshold: activation threshold of the facet-stress indicator (≤ 1; None →
+            every point has an active RVE from the start).
+    """
+    lib = RVELibrary(spec)
+    inner = RVEMaterial(lib, n_points, global_index)
+    if adaptive_threshold is None:
+        return inner
+    ind = lib.indicator(inner.global_index) if n_points else (lambda e, p: np.zeros(e.shape[0]))
+    return AdaptiveMaterial(inner, ind, float(adaptive_threshold), elastic_tangent=inner.elastic_tangent)

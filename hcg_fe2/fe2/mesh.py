@@ -1,0 +1,161 @@
+# SPDX-License-Identifier: MIT
+"""Macro meshes of FE²: linear tetrahedra of a specimen shape with named boundary surfaces.
+
+Owns the gmsh → DOLFINx step of the macro problem: the shape (``hcg_fe2.geometry.shapes``) is
+meshed by gmsh on rank 0 with P1 tetrahedra of a target size, every boundary surface gets a
+physical group, and ``dolfinx.io.gmshio.model_to_mesh`` distributes the mesh over the
+communicator (cells of the input order, so ``mesh.topology.original_cell_index`` is a
+partition-independent cell id).
+
+Surface names: surfaces on the planes of the bounding box are called ``xmin``, ``xmax``,
+``ymin``, ``ymax``, ``zmin``, ``zmax`` (aliases ``bottom`` = ``zmin``, ``top`` = ``zmax``);
+any other surface is ``surface<k>`` (k = its gmsh tag). Several CAD faces on one plane share
+the name. Does not own the specimen CAD (``shapes``) nor the LDPM meshing (``gmsh_mesh``).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hcg_fe2.errors import InputError, require_positive
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MacroMesh", "build_macro_mesh", "PLANE_TAGS", "SURFACE_ALIASES"]
+
+#: Physical tags of the bounding-box planes.
+PLANE_TAGS = {"xmin": 1, "xmax": 2, "ymin": 3, "ymax": 4, "zmin": 5, "zmax": 6}
+#: Extra names of planes.
+SURFACE_ALIASES = {"bottom": "zmin", "top": "zmax"}
+_OTHER_TAG0 = 100
+
+
+@dataclass
+class MacroMesh:
+    """A distributed P1 tetrahedral mesh with named boundary surfaces.
+
+    Attributes:
+        mesh: ``dolfinx.mesh.Mesh`` (tetrahedra, mm).
+        facet_tags: ``MeshTags`` of the boundary facets (values = surface tags).
+        surfaces: {name: physical tag}, aliases included.
+        element_size: target element size, mm.
+        n_cells: global number of cells.
+        shape: description of the shape (dict).
+    """
+
+    mesh: object
+    facet_tags: object
+    surfaces: dict
+    element_size: float
+    n_cells: int
+    shape: dict = field(default_factory=dict)
+
+    def surface_tag(self, name: str) -> int:
+        """Physical tag of a named surface; InputError listing the names otherwise."""
+        if name not in self.surfaces:
+            raise InputError(f"surface {name!r} is unknown; surfaces of this mesh: {', '.join(self.surfaces)}")
+        return int(self.surfaces[name])
+
+    def surface_facets(self, name: str) -> np.ndarray:
+        """Local indices of the facets of a named surface (this rank)."""
+        tag = self.surface_tag(name)
+        return self.facet_tags.indices[self.facet_tags.values == tag]
+
+    def global_cell_index(self) -> np.ndarray:
+        """(n_owned,) int64 partition-independent index of each owned cell (gmsh input order)."""
+        n_own = self.mesh.topology.index_map(self.mesh.topology.dim).size_local
+        return np.asarray(self.mesh.topology.original_cell_index[:n_own], np.int64)
+
+
+def _classify_surfaces(gmsh, shape) -> dict:
+    """{physical tag: (name, [gmsh surface tags])} by the bounding-box planes."""
+    lo, hi = (np.asarray(v, float) for v in shape.bounds())
+    size = float(np.max(hi - lo))
+    tol = 1e-7 * size
+    groups: dict = {}
+    for _, s in gmsh.model.getEntities(2):
+        b = np.asarray(gmsh.model.getBoundingBox(2, s), float)
+        smin, smax = b[:3], b[3:]
+        name = None
+        for axis, ax in enumerate("xyz"):
+            if smax[axis] - smin[axis] < tol:
+                if abs(smin[axis] - lo[axis]) < tol:
+                    name = f"{ax}min"
+                elif abs(smin[axis] - hi[axis]) < tol:
+                    name = f"{ax}max"
+        if name is None:
+            tag, name = _OTHER_TAG0 + int(s), f"surface{int(s)}"
+        else:
+            tag = PLANE_TAGS[name]
+        groups.setdefault(tag, (name, []))[1].append(int(s))
+    return groups
+
+
+def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
+    """Mesh a shape with P1 tetrahedra (gmsh on rank 0) and distribute it (collective).
+
+    Args:
+        shape: a shape of ``hcg_fe2.geometry.shapes`` (``add_to_occ``, ``bounds``).
+        element_size: target edge length, mm (> 0, ≤ the largest dimension).
+        comm: MPI communicator (default COMM_WORLD).
+
+    Returns:
+        :class:`MacroMesh`.
+
+    Raises:
+        InputError: bad element size (on every rank).
+        RuntimeError: gmsh failed (on every rank).
+    """
+    from mpi4py import MPI
+
+    from dolfinx.io import gmshio
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    h = require_positive("mesh.element_size", element_size, "mm")
+    lo, hi = (np.asarray(v, float) for v in shape.bounds())
+    if h > float(np.max(hi - lo)):
+        raise InputError(f"mesh.element_size = {h:g} mm exceeds the specimen size {float(np.max(hi - lo)):g} mm")
+    desc = shape.describe() if hasattr(shape, "describe") else {"kind": getattr(shape, "kind", "?")}
+    if comm.rank == 0:
+        from hcg_fe2.geometry.gmsh_mesh import _gmsh_session
+
+        with _gmsh_session("hcg_fe2_macro") as gmsh:
+            err, surfaces = None, {}
+            try:
+                vol = shape.add_to_occ(gmsh.model.occ)
+                gmsh.model.occ.synchronize()
+                groups = _classify_surfaces(gmsh, shape)
+                gmsh.model.addPhysicalGroup(3, [int(vol)], 1)
+                for tag, (name, ents) in sorted(groups.items()):
+                    gmsh.model.addPhysicalGroup(2, ents, tag)
+                    gmsh.model.setPhysicalName(2, tag, name)
+                    surfaces[name] = tag
+                gmsh.option.setNumber("Mesh.MeshSizeMin", h)
+                gmsh.option.setNumber("Mesh.MeshSizeMax", h)
+                gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+                gmsh.option.setNumber("Mesh.Algorithm", 6)
+                gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+                gmsh.option.setNumber("Mesh.ElementOrder", 1)
+                gmsh.model.mesh.generate(3)
+            except Exception as exc:  # gmsh raises bare Exceptions
+                err = f"gmsh failed to mesh the macro specimen: {exc}"
+            comm.bcast((err, surfaces), root=0)
+            if err is not None:
+                raise RuntimeError(err)
+            msh, _, ft = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=3)
+    else:
+        err, surfaces = comm.bcast(None, root=0)
+        if err is not None:
+            raise RuntimeError(err)
+        msh, _, ft = gmshio.model_to_mesh(None, comm, 0, gdim=3)
+    for alias, name in SURFACE_ALIASES.items():
+        if name in surfaces:
+            surfaces[alias] = surfaces[name]
+    tdim = msh.topology.dim
+    msh.topology.create_connectivity(tdim - 1, tdim)
+    n_cells = msh.topology.index_map(tdim).size_global
+    log.info("macro mesh: %d tetrahedra (h = %g mm), surfaces %s, %d rank(s)", n_cells, h,
+             ", ".join(surfaces), comm.size)
+    return MacroMesh(mesh=msh, facet_tags=ft, surfaces=surfaces, element_size=h, n_cells=int(n_cells), shape=desc)

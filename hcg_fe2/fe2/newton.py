@@ -1,0 +1,319 @@
+# SPDX-License-Identifier: MIT
+"""Macro Newton of FE² with the homogenized tangent, cut-backs and commit-on-convergence.
+
+Owns the nonlinear solution strategy of homogenization_fe2.md §2.2 on a
+:class:`hcg_fe2.fe2.problem.MacroProblem`:
+
+* :func:`newton_solve` — Newton iterations at fixed load factor: material trial update at the
+  current u (all points, owner rank only), assembly, convergence test, MUMPS correction.
+  Converged when the free-DOF residual ``|R| ≤ max(atol, rtol·|F_int|)`` (|F_int| = norm of the
+  internal-force vector, reactions included), the prescribed DOFs sit on their values, and —
+  after the second correction — the last correction is small relative to the step's
+  displacement increment (``|du| ≤ stol·|u − u_n|``). Any Gauss-point failure on any rank (the
+  flag is reduced over ranks), a non-finite or diverging residual, a failed linear solve or
+  too many iterations end the attempt. Observed convergence orders
+  ``log(r_{k+1}/r_k)/log(r_k/r_{k−1})`` are recorded.
+* :class:`IncrementalSolver` — load stepping: a failed attempt restores the committed state
+  (``problem.restore()``: material ``revert()`` and u back) and retries with the increment
+  multiplied by ``cutback_factor``; after easy steps the increment grows back towards the
+  nominal one; the material state is committed (``advance()``) only after convergence.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hcg_fe2.errors import InputError, require_positive, require_range
+
+log = logging.getLogger(__name__)
+
+__all__ = ["NewtonOptions", "NewtonResult", "StepOptions", "StepRecord", "IncrementalSolver",
+           "newton_solve", "convergence_orders", "ConvergenceError"]
+
+
+class ConvergenceError(RuntimeError):
+    """The load path could not be continued (too many cut-backs)."""
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """Newton tolerances.
+
+    Attributes:
+        rtol: residual tolerance relative to |F_int| (–).
+        atol: absolute residual tolerance, N.
+        stol: last correction relative to the step's displacement increment (–), checked
+            from the second correction on.
+        max_iterations: corrections per attempt.
+        divergence_factor: an attempt fails when |R| grows above this factor × its first
+            post-predictor value.
+        rate_floor: residuals below ``rate_floor · |F_int|`` (round-off) are not used for the
+            convergence orders; the first residual (the predictor's, with the prescribed-DOF
+            jump lifted into it) is never used.
+    """
+
+    rtol: float = 1e-8
+    atol: float = 1e-8
+    stol: float = 1e-3
+    max_iterations: int = 12
+    divergence_factor: float = 1e6
+    rate_floor: float = 1e-13
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "NewtonOptions":
+        d = dict(d or {})
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise InputError(f"unknown key(s) {sorted(unknown)} in [newton]; allowed: "
+                             f"{', '.join(cls.__dataclass_fields__)}")
+        o = cls(**d)
+        require_positive("newton.rtol", o.rtol)
+        require_positive("newton.atol", o.atol, "N")
+        require_positive("newton.stol", o.stol)
+        if not (isinstance(o.max_iterations, int) and o.max_iterations >= 1):
+            raise InputError(f"newton.max_iterations = {o.max_iterations!r} must be an integer >= 1")
+        return o
+
+
+@dataclass
+class NewtonResult:
+    """Outcome of one Newton attempt.
+
+    Attributes:
+        converged: True on convergence.
+        iterations: number of corrections (linear solves).
+        residuals: free-DOF residual norms (N), one per material evaluation.
+        increments: |du| of every correction (mm).
+        rates: observed convergence orders.
+        reason: "converged", "material failure", "max iterations", "diverged", "non-finite
+            residual" or "linear solve failed".
+        failed_points: Gauss points that failed (all ranks), at the last evaluation.
+    """
+
+    converged: bool
+    iterations: int
+    residuals: list
+    increments: list
+    rates: list
+    reason: str
+    failed_points: int = 0
+
+
+def convergence_orders(residuals, floor: float = 0.0) -> list:
+    """Observed orders ``log(r_{k+1}/r_k)/log(r_k/r_{k−1})`` of a residual sequence.
+
+    Only triples whose members exceed ``floor`` (round-off level) and decrease are used.
+    """
+    r = [float(x) for x in residuals]
+    out = []
+    for k in range(1, len(r) - 1):
+        a, b, c = r[k - 1], r[k], r[k + 1]
+        if min(a, b, c) > floor and a > b > c and abs(math.log(b / a)) > 1e-12:
+            out.append(math.log(c / b) / math.log(b / a))
+    return out
+
+
+def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonResult:
+    """Newton iterations at the problem's current load factor, starting from the current u.
+
+    Leaves the *trial* state in the material (the caller commits or restores).
+    """
+    u0 = problem.u.x.array.copy()
+    residuals, increments = [], []
+    r_first = None
+    du = None
+    for k in range(options.max_iterations + 1):
+        ok, failed = problem.update_material()
+        if not ok:
+            return NewtonResult(False, k, residuals, increments, convergence_orders(residuals),
+                                "material failure", failed)
+        norms = problem.assemble()
+        r = norms["free"]
+        residuals.append(r)
+        if not math.isfinite(r) or not math.isfinite(norms["bc"]):
+            return NewtonResult(False, k, residuals, increments, [], "non-finite residual")
+        f_ref = float(problem.b_int.norm())
+        tol_r = max(options.atol, options.rtol * f_ref)
+        step_inc = 0.0
+        if k >= 2:
+            n = problem.n_owned_dofs
+            step_inc = math.sqrt(problem.comm.allreduce(
+                float(np.sum((problem.u.x.array[:n] - u0[:n]) ** 2))))
+        bc_ok = norms["bc"] <= 1e-12 * max(problem.norm_u(), 1e-300) or norms["bc"] == 0.0
+        inc_ok = k <= 1 or du <= options.stol * max(step_inc, 1e-300)
+        log.debug("    newton %d: |R| = %.3e (tol %.3e), |u-g|_bc = %.2e, |du| = %s", k, r, tol_r,
+                  norms["bc"], "-" if du is None else f"{du:.2e}")
+        if r <= tol_r and bc_ok and inc_ok:
+            return NewtonResult(True, k, residuals, increments,
+                                convergence_orders(residuals[1:], floor=options.rate_floor * f_ref), "converged")
+        if k == options.max_iterations:
+            break
+        if k == 1:
+            r_first = r
+        if r_first is not None and r > options.divergence_factor * max(r_first, tol_r):
+            return NewtonResult(False, k, residuals, increments, convergence_orders(residuals[1:]), "diverged")
+        try:
+            du = problem.solve_correction()
+        except Exception as exc:  # PETSc/MUMPS errors are raised collectively
+            log.warning("macro linear solve failed: %s", exc)
+            return NewtonResult(False, k, residuals, increments, [], "linear solve failed")
+        increments.append(du)
+    return NewtonResult(False, options.max_iterations, residuals, increments,
+                        convergence_orders(residuals[1:]), "max iterations")
+
+
+@dataclass(frozen=True)
+class StepOptions:
+    """Load-stepping controls.
+
+    Attributes:
+        max_cutbacks: largest number of successive cut-backs of one increment.
+        cutback_factor: increment multiplier after a failed attempt, in (0, 1).
+        grow_factor: increment multiplier after an easy step (≤ ``easy_iterations``), ≥ 1,
+            never beyond the nominal increment.
+        easy_iterations: corrections counted as an easy step.
+    """
+
+    max_cutbacks: int = 6
+    cutback_factor: float = 0.5
+    grow_factor: float = 2.0
+    easy_iterations: int = 4
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StepOptions":
+        d = dict(d or {})
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise InputError(f"unknown key(s) {sorted(unknown)} in [load] step control; allowed: "
+                             f"{', '.join(cls.__dataclass_fields__)}")
+        o = cls(**d)
+        require_range("load.cutback_factor", o.cutback_factor, 0.0, 1.0, low_open=True, high_open=True)
+        if not o.grow_factor >= 1.0:
+            raise InputError(f"load.grow_factor = {o.grow_factor!r} must be >= 1")
+        if not (isinstance(o.max_cutbacks, int) and o.max_cutbacks >= 0):
+            raise InputError(f"load.max_cutbacks = {o.max_cutbacks!r} must be an integer >= 0")
+        return o
+
+
+@dataclass
+class StepRecord:
+    """One converged load increment.
+
+    Attributes:
+        step: number of converged increments so far (1-based).
+        load_factor: λ after the increment.
+        iterations: Newton corrections of the converged attempt.
+        attempts: attempts of this increment (1 + cut-backs).
+        residuals, rates: of the converged attempt.
+        active_fraction: fraction of Gauss points with an active RVE (NaN if not adaptive).
+        wall_time: wall time of the increment, all attempts (s).
+        evaluations: Gauss-point evaluations of the increment (all ranks).
+    """
+
+    step: int
+    load_factor: float
+    iterations: int
+    attempts: int
+    residuals: list
+    rates: list
+    active_fraction: float
+    wall_time: float
+    evaluations: int
+    failures: list = field(default_factory=list)
+
+
+class IncrementalSolver:
+    """Follow the load factor with cut-backs; commit after convergence only.
+
+    Args:
+        problem: :class:`hcg_fe2.fe2.problem.MacroProblem`.
+        newton: :class:`NewtonOptions`.
+        steps: :class:`StepOptions`.
+        on_step: optional callback ``(record)`` after every converged increment (collective).
+    """
+
+    def __init__(self, problem, newton: NewtonOptions = NewtonOptions(), steps: StepOptions = StepOptions(),
+                 on_step=None):
+        self.problem, self.newton, self.steps, self.on_step = problem, newton, steps, on_step
+        self.records: list = []
+        self.load_factor = 0.0
+        self.increment = None
+        self.total_attempts = 0
+        self.total_cutbacks = 0
+
+    def _active_fraction(self) -> float:
+        m = self.problem.material
+        if hasattr(m, "active_fraction"):
+            return m.active_fraction(self.problem.comm)
+        return float("nan")
+
+    def _evaluations(self) -> int:
+        return int(self.problem.comm.allreduce(int(self.problem.material.evaluations.sum())))
+
+    def advance_to(self, target: float, nominal_increment: float | None = None) -> list:
+        """Advance the committed load factor to ``target`` (collective).
+
+        Args:
+            target: load factor to reach.
+            nominal_increment: largest increment (default: target − current).
+
+        Returns:
+            The :class:`StepRecord` of every converged increment on the way.
+
+        Raises:
+            ConvergenceError: an increment failed after ``max_cutbacks`` cut-backs (the
+                committed state is the last converged one).
+        """
+        p = self.problem
+        span = target - self.load_factor
+        nominal = abs(span) if nominal_increment is None else abs(float(nominal_increment))
+        if nominal == 0.0 or span == 0.0:
+            return []
+        sign = 1.0 if span > 0 else -1.0
+        inc = nominal if self.increment is None else min(abs(self.increment), nominal)
+        out = []
+        while sign * (target - self.load_factor) > 1e-14 * max(abs(target), 1.0):
+            inc = min(inc, sign * (target - self.load_factor))
+            t0 = time.perf_counter()
+            ev0 = self._evaluations()
+            attempts, failures = 0, []
+            while True:
+                attempts += 1
+                self.total_attempts += 1
+                lam = self.load_factor + sign * inc
+                if sign * (target - lam) < 1e-12 * max(abs(target), 1.0):
+                    lam = target
+                p.set_load(lam)
+                res = newton_solve(p, self.newton)
+                if res.converged:
+                    break
+                failures.append(res.reason)
+                p.restore()
+                self.total_cutbacks += 1
+                log.info("  λ = %.6g: %s after %d correction(s) (residuals %s); cut-back %d",
+                         lam, res.reason, res.iterations, " ".join(f"{r:.1e}" for r in res.residuals),
+                         attempts)
+                if attempts > self.steps.max_cutbacks:
+                    p.set_load(self.load_factor)
+                    raise ConvergenceError(
+                        f"no convergence from λ = {self.load_factor:.6g} after {self.steps.max_cutbacks} "
+                        f"cut-backs (last: {res.reason}, increment {inc:.3e})")
+                inc *= self.steps.cutback_factor
+            p.commit()
+            self.load_factor = lam
+            rec = StepRecord(step=len(self.records) + 1, load_factor=lam, iterations=res.iterations,
+                             attempts=attempts, residuals=res.residuals, rates=res.rates,
+                             active_fraction=self._active_fraction(), wall_time=time.perf_counter() - t0,
+                             evaluations=self._evaluations() - ev0, failures=failures)
+            self.records.append(rec)
+            out.append(rec)
+            if self.on_step is not None:
+                self.on_step(rec)
+            if attempts == 1 and res.iterations <= self.steps.easy_iterations:
+                inc = min(nominal, inc * self.steps.grow_factor)
+            self.increment = inc
+        return out

@@ -1,0 +1,403 @@
+# SPDX-License-Identifier: MIT
+"""The DOLFINx macro problem of FE²: P1 displacement, quadrature stress/tangent, MUMPS solves.
+
+Owns the macro-scale discretisation of homogenization_fe2.md §2.1 and §3 on DOLFINx 0.5.2
+(the pattern of ``shared/examples/fe2_dolfinx052_example.py``):
+
+* P1 vector displacement ``u`` (mm) on linear tetrahedra, quadrature degree 1, i.e. one Gauss
+  point (one material point / RVE) per cell; quadrature functions ``σ_q`` (6, Mandel) and
+  ``C_q`` (36, row-major) filled by the Gauss-point material (``hcg_fe2.fe2.material``);
+* residual ``R = ∫ σ_q · ε_M(v) dx_q`` and tangent ``J = ∫ (C_q ε_M(du)) · ε_M(v) dx_q`` with
+  quadrature metadata matching the elements;
+* strains evaluated with ``fem.Expression`` on **owned cells only**, after
+  ``u.x.scatter_forward()`` (ghost DOFs of u are read by owned cells); ghost-cell quadrature
+  values are never assembled and are left untouched;
+* displacement control: Dirichlet conditions ``u_c = value + λ · load`` (mm) on named
+  surfaces, linear in the load factor λ; lifting makes the first Newton correction of a step
+  move the prescribed DOFs onto their new values;
+* reaction forces (N) on named surfaces from the assembled internal-force vector (force of
+  the supports on the specimen), and mean displacements of the surfaces;
+* a PETSc KSP under the options prefix ``hcg_fe2_macro_`` (default ``preonly`` + LU with
+  MUMPS; any ``-hcg_fe2_macro_*`` PETSc option overrides it);
+* cell averages (DG0) of stress, strain and the material's scalar fields for output
+  (Quadrature functions are never written: the 0.5.2 XDMF writer crashes on them).
+
+The Newton loop with cut-backs is in ``hcg_fe2.fe2.newton``.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hcg_fe2.errors import InputError
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Dirichlet", "AffineDisplacement", "MacroProblem", "KSP_PREFIX", "COMPONENTS"]
+
+KSP_PREFIX = "hcg_fe2_macro_"
+COMPONENTS = {"ux": 0, "uy": 1, "uz": 2}
+_SQ2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class Dirichlet:
+    """Prescribed displacement component on a named surface: ``u_c = value + λ · load`` (mm).
+
+    Attributes:
+        surface: surface name of the macro mesh (``bottom``, ``xmin``, ...).
+        component: 0, 1 or 2 (x, y, z).
+        value: displacement at λ = 0, mm.
+        load: displacement per unit load factor, mm.
+    """
+
+    surface: str
+    component: int
+    value: float = 0.0
+    load: float = 0.0
+
+
+@dataclass(frozen=True)
+class AffineDisplacement:
+    """All three components prescribed on a surface by an affine field: ``u = (H0 + λ H) x`` (mm).
+
+    Attributes:
+        surface: surface name.
+        gradient: (3, 3) displacement gradient per unit load factor H (row i = ∂u_i/∂x).
+        gradient0: (3, 3) gradient at λ = 0 (default 0).
+    """
+
+    surface: str
+    gradient: tuple
+    gradient0: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def eps_mandel(w):
+    """UFL Mandel strain vector (11, 22, 33, √2·23, √2·13, √2·12) of a displacement."""
+    import ufl
+
+    e = ufl.sym(ufl.grad(w))
+    return ufl.as_vector([e[0, 0], e[1, 1], e[2, 2], _SQ2 * e[1, 2], _SQ2 * e[0, 2], _SQ2 * e[0, 1]])
+
+
+def mandel_to_tensor_rows(m) -> np.ndarray:
+    """(k, 9) row-major 3 × 3 symmetric tensors of (k, 6) Mandel vectors."""
+    m = np.asarray(m, float)
+    s = 1.0 / _SQ2
+    t = np.empty((m.shape[0], 3, 3))
+    t[:, 0, 0], t[:, 1, 1], t[:, 2, 2] = m[:, 0], m[:, 1], m[:, 2]
+    t[:, 1, 2] = t[:, 2, 1] = s * m[:, 3]
+    t[:, 0, 2] = t[:, 2, 0] = s * m[:, 4]
+    t[:, 0, 1] = t[:, 1, 0] = s * m[:, 5]
+    return t.reshape(-1, 9)
+
+
+class MacroProblem:
+    """Macro FE² problem on a distributed mesh (all methods collective unless noted).
+
+    Args:
+        macro_mesh: :class:`hcg_fe2.fe2.mesh.MacroMesh`.
+        material_factory: ``(n_points, global_index) -> GaussPointMaterial`` for the owned
+            Gauss points of this rank (global_index = partition-independent cell ids).
+        dirichlet: list of :class:`Dirichlet` / :class:`AffineDisplacement`.
+        reaction_surfaces: surfaces whose reactions and mean displacements are reported
+            (default: every surface with a Dirichlet condition, in order of appearance).
+        ksp_options: extra PETSc options (without the prefix), e.g. ``{"ksp_type": "gmres"}``.
+
+    Attributes:
+        mesh, V, u (P1), sig_q, C_q, n_points (owned Gauss points), global_index, material,
+        timers {"strain", "material", "assemble", "solve"} (s, this rank).
+    """
+
+    def __init__(self, macro_mesh, material_factory, dirichlet, reaction_surfaces=None, ksp_options=None):
+        import basix
+        import ufl
+        from petsc4py import PETSc
+
+        import dolfinx.fem.petsc as fpetsc
+        from dolfinx import fem
+
+        self.macro_mesh = macro_mesh
+        msh = macro_mesh.mesh
+        self.mesh, self.comm = msh, msh.comm
+        tdim = msh.topology.dim
+        cmap = msh.topology.index_map(tdim)
+        self.n_owned_cells = cmap.size_local
+        self.owned_cells = np.arange(self.n_owned_cells, dtype=np.int32)
+        self.V = fem.VectorFunctionSpace(msh, ("CG", 1))
+        cell = msh.ufl_cell()
+        qe_sig = ufl.VectorElement("Quadrature", cell, degree=1, dim=6, quad_scheme="default")
+        qe_tan = ufl.TensorElement("Quadrature", cell, degree=1, shape=(6, 6), quad_scheme="default")
+        self.Q_sig, self.Q_tan = fem.FunctionSpace(msh, qe_sig), fem.FunctionSpace(msh, qe_tan)
+        qpts, _ = basix.make_quadrature(basix.CellType.tetrahedron, 1)
+        if qpts.shape[0] != 1:
+            raise RuntimeError("expected one quadrature point per tetrahedron for degree 1")
+        self.n_points = self.n_owned_cells
+        if self.Q_sig.dofmap.index_map.size_local != self.n_points or self.Q_sig.dofmap.index_map_bs != 6:
+            raise RuntimeError("unexpected quadrature-space layout (owned cells first, bs 6)")
+        self.global_index = macro_mesh.global_cell_index()
+        self.u = fem.Function(self.V, name="displacement_mm")
+        self.sig_q = fem.Function(self.Q_sig, name="stress_q")
+        self.C_q = fem.Function(self.Q_tan, name="tangent_q")
+        v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        dxq = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 1, "quadrature_scheme": "default"})
+        self.F_form = fem.form(ufl.inner(self.sig_q, eps_mandel(v)) * dxq)
+        self.J_form = fem.form(ufl.inner(ufl.dot(self.C_q, eps_mandel(du)), eps_mandel(v)) * dxq)
+        self.eps_expr = fem.Expression(eps_mandel(self.u), qpts)
+        # Dirichlet conditions
+        self.dirichlet = list(dirichlet)
+        fdim = tdim - 1
+        self._bc_constants, self.bcs = [], []
+        self._affine = []
+        for d in self.dirichlet:
+            if isinstance(d, AffineDisplacement):
+                facets = macro_mesh.surface_facets(d.surface)
+                dofs = fem.locate_dofs_topological(self.V, fdim, facets)
+                g = fem.Function(self.V)
+                h0, h1 = np.array(d.gradient0, float), np.array(d.gradient, float)
+                if h0.shape != (3, 3) or h1.shape != (3, 3):
+                    raise InputError(f"affine displacement on {d.surface!r}: gradients must be 3 × 3")
+                self._affine.append((g, h0, h1))
+                self._bc_constants.append(None)
+                self.bcs.append(fem.dirichletbc(g, dofs))
+                continue
+            if d.component not in (0, 1, 2):
+                raise InputError(f"Dirichlet component {d.component!r} must be 0, 1 or 2")
+            facets = macro_mesh.surface_facets(d.surface)
+            sub = self.V.sub(d.component)
+            dofs = fem.locate_dofs_topological(sub, fdim, facets)
+            c = fem.Constant(msh, PETSc.ScalarType(d.value))
+            self._bc_constants.append(c)
+            self.bcs.append(fem.dirichletbc(c, dofs, sub))
+        if self.comm.allreduce(sum(b.dof_indices()[1] for b in self.bcs)) == 0:
+            raise InputError("the Dirichlet conditions prescribe no DOF (empty surfaces?)")
+        if reaction_surfaces is None:
+            reaction_surfaces = list(dict.fromkeys(d.surface for d in self.dirichlet))
+        self.reaction_surfaces = list(reaction_surfaces)
+        bs = self.V.dofmap.index_map_bs
+        n_own_blocks = self.V.dofmap.index_map.size_local
+        self._surface_blocks = {}
+        marker = self.u.vector.duplicate()
+        for name in self.reaction_surfaces:
+            # a rank may own a node of a surface facet that only a neighbour sees: mark the
+            # located blocks (owned and ghost), add the marks onto the owners
+            blocks = fem.locate_dofs_topological(self.V, fdim, macro_mesh.surface_facets(name))
+            with marker.localForm() as loc:
+                loc.set(0.0)
+                loc.array[bs * blocks] = 1.0
+            marker.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            blocks = np.flatnonzero(marker.getArray(readonly=True)[0::bs] > 0.0).astype(np.int32)
+            n_glob = self.comm.allreduce(blocks.size)
+            if n_glob == 0:
+                raise InputError(f"surface {name!r} has no nodes")
+            self._surface_blocks[name] = (blocks, n_glob)
+        marker.destroy()
+        self._bs = bs
+        self.n_owned_dofs = n_own_blocks * bs
+        # linear algebra
+        self.A = fpetsc.create_matrix(self.J_form)
+        self.b = fpetsc.create_vector(self.F_form)
+        self.b_int = self.b.duplicate()
+        self.du = self.u.vector.copy()
+        self.ksp = PETSc.KSP().create(self.comm)
+        self.ksp.setOptionsPrefix(KSP_PREFIX)
+        opts = PETSc.Options()
+        defaults = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+        defaults.update(ksp_options or {})
+        added = []
+        for k, val in defaults.items():
+            if not opts.hasName(KSP_PREFIX + k):  # options given by the user take precedence
+                opts[KSP_PREFIX + k] = val
+                added.append(KSP_PREFIX + k)
+        self.ksp.setOperators(self.A)
+        self.ksp.setFromOptions()
+        for k in added:  # do not leak this problem's defaults into the next one
+            opts.delValue(k)
+        # material
+        self.material = material_factory(self.n_points, self.global_index.copy())
+        if self.material.n_points != self.n_points:
+            raise RuntimeError("the material factory returned a material of the wrong size")
+        self.u_committed = self.u.x.array.copy()
+        self.load_factor = 0.0
+        self.last_strain = np.zeros((self.n_points, 6))
+        self.timers = {"strain": 0.0, "material": 0.0, "assemble": 0.0, "solve": 0.0}
+        self.n_material_calls = 0
+        self._fpetsc, self._PETSc = fpetsc, PETSc
+        self._dg0 = None
+        self.set_load(0.0)
+
+    # ------------------------------------------------------------------ load
+    def set_load(self, lam: float) -> None:
+        """Set the Dirichlet values for load factor λ (the solution is not touched)."""
+        self.load_factor = float(lam)
+        for d, c in zip(self.dirichlet, self._bc_constants):
+            if c is not None:
+                c.value = d.value + lam * d.load
+        for g, h0, h1 in self._affine:
+            h = h0 + lam * h1
+            g.interpolate(lambda x: h @ x)
+            g.x.scatter_forward()
+
+    # ------------------------------------------------------------------ material
+    def strain(self) -> np.ndarray:
+        """(n_points, 6) Mandel strain at the owned Gauss points (scatters u first)."""
+        t0 = time.perf_counter()
+        self.u.x.scatter_forward()
+        e = self.eps_expr.eval(self.owned_cells).reshape(self.n_points, 6)
+        self.timers["strain"] += time.perf_counter() - t0
+        return e
+
+    def update_material(self) -> tuple[bool, int]:
+        """Evaluate the material at the current u and fill σ_q, C_q (owned part).
+
+        Returns:
+            (all points ok on all ranks, number of failed points over all ranks).
+        """
+        from mpi4py import MPI
+
+        eps = self.strain()
+        self.last_strain = eps
+        t0 = time.perf_counter()
+        failed = 0
+        try:
+            r = self.material.update(eps)
+            failed = int(np.count_nonzero(~r.ok))
+            if failed == 0:
+                if not (np.all(np.isfinite(r.stress)) and np.all(np.isfinite(r.tangent))):
+                    failed = max(1, int(np.count_nonzero(~np.isfinite(r.stress).all(axis=1))))
+                else:
+                    self.sig_q.x.array[:6 * self.n_points] = r.stress.ravel()
+                    self.C_q.x.array[:36 * self.n_points] = r.tangent.ravel()
+        except Exception as exc:  # any rank failing must not leave the others waiting
+            log.warning("material update failed on rank %d: %s", self.comm.rank, exc)
+            failed = max(failed, 1) if self.n_points else 1
+        self.timers["material"] += time.perf_counter() - t0
+        self.n_material_calls += 1
+        failed = self.comm.allreduce(failed, op=MPI.SUM)
+        return failed == 0, failed
+
+    # ------------------------------------------------------------------ assembly and solve
+    def assemble(self) -> dict:
+        """Assemble J and R (lifting, BC rows = u − g); return residual norms.
+
+        Returns:
+            {"free": |R| over the free DOFs (N), "bc": |u − g| over the prescribed DOFs (mm)}.
+        """
+        fpetsc, PETSc = self._fpetsc, self._PETSc
+        t0 = time.perf_counter()
+        self.A.zeroEntries()
+        fpetsc.assemble_matrix(self.A, self.J_form, bcs=self.bcs)
+        self.A.assemble()
+        with self.b.localForm() as bl:
+            bl.set(0.0)
+        fpetsc.assemble_vector(self.b, self.F_form)
+        with self.b.localForm() as bl, self.b_int.localForm() as il:  # owned + ghost contributions
+            il.array[:] = bl.array
+        self.b_int.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fpetsc.apply_lifting(self.b, [self.J_form], bcs=[self.bcs], x0=[self.u.vector], scale=-1.0)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fpetsc.set_bc(self.b, self.bcs, self.u.vector, -1.0)
+        total = self.b.norm()
+        r_free = self.b.copy()
+        fpetsc.set_bc(r_free, self.bcs, self.u.vector, 0.0)
+        free = r_free.norm()
+        r_free.destroy()
+        self.timers["assemble"] += time.perf_counter() - t0
+        return {"free": float(free), "bc": float(math.sqrt(max(total ** 2 - free ** 2, 0.0)))}
+
+    def solve_correction(self) -> float:
+        """Solve ``J du = R`` and update ``u ← u − du``; return |du| (mm)."""
+        t0 = time.perf_counter()
+        self.ksp.solve(self.b, self.du)
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise RuntimeError(f"macro linear solve failed (KSP reason {reason})")
+        self.u.vector.axpy(-1.0, self.du)
+        self.u.x.scatter_forward()
+        self.timers["solve"] += time.perf_counter() - t0
+        return float(self.du.norm())
+
+    def norm_u(self) -> float:
+        """|u| (Euclidean norm of the DOF vector, mm)."""
+        return float(self.u.vector.norm())
+
+    # ------------------------------------------------------------------ commit / restore
+    def commit(self) -> None:
+        """Commit the converged step: material ``advance()`` and u as committed displacement."""
+        self.material.advance()
+        self.u_committed = self.u.x.array.copy()
+
+    def restore(self) -> None:
+        """Discard the trial step: material ``revert()`` and u back to the committed one."""
+        self.material.revert()
+        self.u.x.array[:] = self.u_committed
+        self.u.x.scatter_forward()
+
+    # ------------------------------------------------------------------ results
+    def reactions(self) -> dict:
+        """{surface: (3,) force of the supports on the specimen, N} from the last assembly."""
+        from mpi4py import MPI
+
+        arr = self.b_int.getArray(readonly=True)
+        out = {}
+        for name, (blocks, _) in self._surface_blocks.items():
+            f = np.array([arr[self._bs * blocks + c].sum() for c in range(3)])
+            out[name] = self.comm.allreduce(f, op=MPI.SUM)
+        return out
+
+    def surface_displacements(self) -> dict:
+        """{surface: (3,) mean nodal displacement, mm}."""
+        from mpi4py import MPI
+
+        x = self.u.x.array
+        out = {}
+        for name, (blocks, n_glob) in self._surface_blocks.items():
+            s = np.array([x[self._bs * blocks + c].sum() for c in range(3)])
+            out[name] = self.comm.allreduce(s, op=MPI.SUM) / n_glob
+        return out
+
+    def gather_by_global_cell(self, values) -> np.ndarray | None:
+        """Gather per-owned-point values (n, ...) into global cell order on rank 0 (else None)."""
+        parts = self.comm.gather((self.global_index, np.asarray(values)), root=0)
+        if self.comm.rank != 0:
+            return None
+        gi = np.concatenate([p[0] for p in parts])
+        vals = np.concatenate([p[1] for p in parts])
+        out = np.zeros((self.macro_mesh.n_cells,) + vals.shape[1:], vals.dtype)
+        out[gi] = vals
+        return out
+
+    # ------------------------------------------------------------------ output fields
+    def cell_functions(self) -> list:
+        """DG0 functions of the committed state: stress and strain tensors, material scalars."""
+        from dolfinx import fem
+
+        if self._dg0 is None:
+            self._dg0 = (fem.TensorFunctionSpace(self.mesh, ("DG", 0)), fem.FunctionSpace(self.mesh, ("DG", 0)))
+        Vt, Vs = self._dg0
+        cells = self.owned_cells
+        st = self.material.state()
+        out = []
+        for name, mandel in (("stress_MPa", st["Stress"]), ("strain", st["Strain"])):
+            f = fem.Function(Vt, name=name)
+            dofs = Vt.dofmap.list.array[cells]
+            rows = mandel_to_tensor_rows(mandel)
+            for c in range(9):
+                f.x.array[9 * dofs + c] = rows[:, c]
+            f.x.scatter_forward()
+            out.append(f)
+        for name, vals in self.material.cell_fields().items():
+            f = fem.Function(Vs, name=name)
+            f.x.array[Vs.dofmap.list.array[cells]] = np.asarray(vals, float)
+            f.x.scatter_forward()
+            out.append(f)
+        return out
+
+    def destroy(self) -> None:
+        """Free the PETSc objects."""
+        for obj in (self.ksp, self.A, self.b, self.b_int, self.du):
+            obj.destroy()

@@ -1,0 +1,622 @@
+# SPDX-License-Identifier: MIT
+"""``hcg-fe2 fe2 CONFIG.toml --outdir DIR``: an FE² test as a user runs it (config → outputs).
+
+Owns the TOML schema of FE² runs (README, "FE² runs"), the load-stepping loop with progress
+reports on rank 0, checkpoints/restart, and the output files of a run folder:
+
+* ``history.csv`` — one row per converged increment: load factor, mean displacement (mm) and
+  reaction force (N) of every loaded/supported surface, Newton iterations, attempts, final
+  residual (N), active fraction, Gauss-point evaluations, wall time;
+* ``run.json`` — config, mesh, material and RVE statistics (summed over ranks), timers,
+  versions;
+* ``fields.xdmf`` — displacement (P1) and cell averages (DG0) of stress, strain and the
+  material's indicators (damage, active, indicator, RVE dissipation...);
+* ``load_displacement.png``; ``checkpoint/`` (``state.pkl`` + ``manifest.json``, partition
+  independent: nodes by input index, Gauss points by global cell).
+
+:func:`add_subparser` registers the ``fe2`` subcommand on the ``hcg-fe2`` parser.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import pickle
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.errors import InputError
+
+log = logging.getLogger(__name__)
+
+__all__ = ["SCHEMA", "resolve_config", "run", "FE2Summary", "read_history", "add_subparser", "cmd_fe2",
+           "build_material_factory"]
+
+MODELS = ("rve", "ldpm_elastic", "isotropic_elastic", "damage_hardening")
+SCHEMA = {
+    "title": ANY,
+    "mesh": {"shape": ANY, "size": ANY, "element_size": ANY},
+    "material": {"model": ANY, "adaptive": ANY, "threshold": ANY, "E": ANY, "nu": ANY, "k0": ANY, "p": ANY,
+                 "tangent": ANY,
+                 "rve": {"mix": ANY, "box_length": ANY, "seed": ANY, "realizations": ANY, "facet": ANY,
+                         "solver": ANY}},
+    "bc": [{"surface": ANY, "ux": ANY, "uy": ANY, "uz": ANY}],
+    "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
+             "easy_iterations": ANY},
+    "newton": {"rtol": ANY, "atol": ANY, "stol": ANY, "max_iterations": ANY, "divergence_factor": ANY,
+               "rate_floor": ANY},
+    "output": {"fields_every": ANY, "checkpoint_every": ANY, "xdmf": ANY,
+               "plot": {"x": ANY, "y": ANY, "x_scale": ANY, "y_scale": ANY, "x_label": ANY, "y_label": ANY}},
+}
+_STEP_KEYS = ("max_cutbacks", "cutback_factor", "grow_factor", "easy_iterations")
+
+
+@dataclass
+class FE2Summary:
+    """What a finished (or stopped) FE² run reports."""
+
+    outdir: Path
+    steps: int
+    load_factor: float
+    wall_time: float
+    cutbacks: int
+    active_fraction: float
+    evaluations: int
+    rve_solves: int
+    history_rows: int
+    completed: bool
+
+
+# ----------------------------------------------------------------------------------------------
+# configuration
+# ----------------------------------------------------------------------------------------------
+
+def _facet_material(rve_cfg: dict):
+    from hcg_fe2.ldpm.material import get_material
+
+    facet = dict(rve_cfg.get("facet", {}))
+    preset = facet.pop("preset", "A")
+    base = get_material(preset)
+    try:
+        return base.replace(**facet) if facet else base
+    except TypeError as err:
+        raise InputError(f"material.rve.facet: {err}") from None
+
+
+def _rve_spec(mcfg: dict):
+    from hcg_fe2.fe2.materials import RVESpec
+    from hcg_fe2.geometry.mix import get_mix
+
+    r = dict(mcfg.get("rve", {}))
+    return RVESpec(mix=get_mix(r.get("mix", "benchmark")), material=_facet_material(r),
+                   box_length=float(r.get("box_length", 50.0)), seed=r.get("seed", 0),
+                   realizations=r.get("realizations", 1), solver=dict(r.get("solver", {})))
+
+
+def _parse_bc(cfg: dict) -> list:
+    from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet
+
+    out = []
+    for i, item in enumerate(cfg["bc"]):
+        if "surface" not in item:
+            raise InputError(f"bc[{i}] needs a 'surface' (e.g. bottom, top, xmin, ...)")
+        comps = [k for k in COMPONENTS if k in item]
+        if not comps:
+            raise InputError(f"bc[{i}] prescribes no component; use some of ux, uy, uz")
+        for k in comps:
+            v = item[k]
+            if isinstance(v, dict):
+                unknown = set(v) - {"value", "load"}
+                if unknown:
+                    raise InputError(f"bc[{i}].{k}: unknown key(s) {sorted(unknown)}; allowed: value, load")
+                value, load = float(v.get("value", 0.0)), float(v.get("load", 0.0))
+            else:
+                try:
+                    value, load = float(v), 0.0
+                except (TypeError, ValueError):
+                    raise InputError(f"bc[{i}].{k} = {v!r} must be a number (mm) or {{value = .., load = ..}}") from None
+            out.append(Dirichlet(str(item["surface"]), COMPONENTS[k], value, load))
+    if not any(d.load != 0.0 for d in out):
+        raise InputError("no bc has a 'load' (displacement per unit load factor): nothing drives the test")
+    return out
+
+
+def _load_path(cfg: dict) -> list:
+    load = cfg.get("load", {})
+    if "path" in load:
+        path = [float(x) for x in load["path"]]
+        if not path or path[0] == 0.0 and len(path) == 1:
+            raise InputError("load.path must list load factors after 0, e.g. [0.5, 1.0]")
+        if path[0] == 0.0:
+            path = path[1:]
+    else:
+        path = [1.0]
+    steps = load.get("steps", 10)
+    if not (isinstance(steps, int) and steps >= 1):
+        raise InputError(f"load.steps = {steps!r} must be an integer >= 1 (increments per path segment)")
+    return path, int(steps)
+
+
+def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
+    """Load, override and validate an FE² configuration (no heavy work). Returns the dict."""
+    from hcg_fe2.fe2.newton import NewtonOptions, StepOptions
+    from hcg_fe2.geometry.shapes import make_shape
+
+    cfg = load_toml(path) if config is None else config
+    cfg = apply_overrides(cfg, overrides)
+    check_schema(cfg, SCHEMA)
+    for key in ("mesh", "material", "bc"):
+        if key not in cfg:
+            raise InputError(f"missing [{key}] in the FE² configuration")
+    m = cfg["mesh"]
+    make_shape(m.get("shape", "prism"), m.get("size"))
+    if "element_size" not in m:
+        raise InputError("missing mesh.element_size (mm)")
+    if not float(m["element_size"]) > 0:
+        raise InputError(f"mesh.element_size = {m['element_size']!r} must be > 0 mm")
+    mat = cfg["material"]
+    model = mat.get("model", "rve")
+    if model not in MODELS:
+        raise InputError(f"material.model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
+    if model in ("isotropic_elastic", "damage_hardening"):
+        for k in ("E", "nu") + (("k0", "p") if model == "damage_hardening" else ()):
+            if k not in mat:
+                raise InputError(f"material.{k} is required for material.model = {model!r}")
+    if model == "rve" or (model == "ldpm_elastic" and "tangent" not in mat):
+        _rve_spec(mat)
+    if model == "ldpm_elastic" and "tangent" in mat and np.asarray(mat["tangent"], float).shape != (6, 6):
+        raise InputError("material.tangent must be a 6 × 6 array (Mandel, MPa)")
+    thr = mat.get("threshold", 0.8)
+    if not isinstance(thr, (int, float)) or not thr > 0:
+        raise InputError(f"material.threshold = {thr!r} must be a number > 0 (≤ 1 to activate before the elastic limit)")
+    _parse_bc(cfg)
+    _load_path(cfg)
+    NewtonOptions.from_dict(cfg.get("newton", {}))
+    StepOptions.from_dict({k: v for k, v in cfg.get("load", {}).items() if k in _STEP_KEYS})
+    out = cfg.setdefault("output", {})
+    for key in ("fields_every", "checkpoint_every"):
+        if key in out and not (isinstance(out[key], int) and out[key] >= 0):
+            raise InputError(f"output.{key} = {out[key]!r} must be an integer number of steps >= 0")
+    return cfg
+
+
+def build_material_factory(cfg: dict):
+    """``(n_points, global_index) -> GaussPointMaterial`` for the [material] table."""
+    from hcg_fe2.fe2.material import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
+
+    mat = cfg["material"]
+    model = mat.get("model", "rve")
+    if model == "isotropic_elastic":
+        return lambda n, gi: IsotropicElastic(float(mat["E"]), float(mat["nu"]), n, gi)
+    if model == "damage_hardening":
+        return lambda n, gi: DamageHardening(float(mat["E"]), float(mat["nu"]), float(mat["k0"]), float(mat["p"]), n, gi)
+    if model == "ldpm_elastic":
+        if "tangent" in mat:
+            C = np.asarray(mat["tangent"], float)
+            return lambda n, gi: LDPMHomogenizedElastic(C, n, gi)
+        spec = _rve_spec(mat)
+        return lambda n, gi: LDPMHomogenizedElastic.from_rve(spec, n, gi)
+    from hcg_fe2.fe2.materials import make_rve_material
+
+    spec = _rve_spec(mat)
+    thr = float(mat.get("threshold", 0.8)) if mat.get("adaptive", True) else None
+    return lambda n, gi: make_rve_material(spec, n, gi, thr)
+
+
+# ----------------------------------------------------------------------------------------------
+# the run
+# ----------------------------------------------------------------------------------------------
+
+class FE2Run:
+    """Set up an FE² run from a validated config (collective)."""
+
+    def __init__(self, cfg: dict, comm, outdir: Path):
+        from hcg_fe2.fe2.mesh import build_macro_mesh
+        from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
+        from hcg_fe2.fe2.problem import MacroProblem
+        from hcg_fe2.geometry.shapes import make_shape
+
+        self.cfg, self.comm, self.outdir = cfg, comm, Path(outdir)
+        t0 = time.perf_counter()
+        m = cfg["mesh"]
+        self.shape = make_shape(m.get("shape", "prism"), m.get("size"))
+        self.macro_mesh = build_macro_mesh(self.shape, float(m["element_size"]), comm)
+        self.bcs = _parse_bc(cfg)
+        self.problem = MacroProblem(self.macro_mesh, build_material_factory(cfg), self.bcs)
+        self.setup_time = time.perf_counter() - t0
+        self.path, self.steps_per_segment = _load_path(cfg)
+        self.solver = IncrementalSolver(
+            self.problem, NewtonOptions.from_dict(cfg.get("newton", {})),
+            StepOptions.from_dict({k: v for k, v in cfg.get("load", {}).items() if k in _STEP_KEYS}),
+            on_step=self._on_step)
+        out = cfg.get("output", {})
+        self.fields_every = int(out.get("fields_every", 1))
+        self.checkpoint_every = int(out.get("checkpoint_every", 0))
+        self.columns = ["step", "load_factor"]
+        for name in self.problem.reaction_surfaces:
+            self.columns += [f"{name}.{k}_mm" for k in ("ux", "uy", "uz")]
+            self.columns += [f"{name}.{k}_N" for k in ("Fx", "Fy", "Fz")]
+        self.columns += ["newton_iterations", "attempts", "residual_N", "active_fraction", "evaluations",
+                         "wall_time_s"]
+        self.rows: list = []
+        self.segment = 0
+        self._xdmf = None
+        self._t_start = time.perf_counter()
+        self._elapsed0 = 0.0
+
+    # ------------------------------------------------------------------ per step
+    def _on_step(self, rec) -> None:
+        p = self.problem
+        row = [rec.step, rec.load_factor]
+        disp, react = p.surface_displacements(), p.reactions()
+        for name in p.reaction_surfaces:
+            row += list(disp[name]) + list(react[name])
+        row += [rec.iterations, rec.attempts, rec.residuals[-1] if rec.residuals else 0.0, rec.active_fraction,
+                rec.evaluations, self._elapsed0 + time.perf_counter() - self._t_start]
+        self.rows.append(row)
+        n_act = ("-" if rec.active_fraction != rec.active_fraction else
+                 f"{int(round(rec.active_fraction * self.macro_mesh.n_cells))}/{self.macro_mesh.n_cells}")
+        load_name = self._load_surface()
+        f = react[load_name][self._load_component()]
+        log.info("step %3d  λ = %.4f  Newton %d (attempts %d)  |R| = %.2e N  %s.F = %.5g N  active %s  "
+                 "%.1f s", rec.step, rec.load_factor, rec.iterations, rec.attempts,
+                 rec.residuals[-1] if rec.residuals else 0.0, load_name, f, n_act, rec.wall_time)
+        if rec.rates:
+            log.debug("          convergence orders %s", " ".join(f"{r:.2f}" for r in rec.rates))
+        if self.fields_every and rec.step % self.fields_every == 0:
+            self.write_fields()
+        if self.checkpoint_every and rec.step % self.checkpoint_every == 0:
+            self.write_history()
+            self.save_checkpoint()
+
+    def _load_surface(self) -> str:
+        return next(d.surface for d in self.bcs if d.load != 0.0)
+
+    def _load_component(self) -> int:
+        return next(d.component for d in self.bcs if d.load != 0.0)
+
+    def loop(self, max_steps: int | None = None) -> bool:
+        """Follow the load path; True when it is complete."""
+        from hcg_fe2.fe2.newton import ConvergenceError
+
+        s = self.solver
+        while self.segment < len(self.path):
+            target = self.path[self.segment]
+            start = 0.0 if self.segment == 0 else self.path[self.segment - 1]
+            nominal = abs(target - start) / self.steps_per_segment
+            while abs(target - s.load_factor) > 1e-14 * max(1.0, abs(target)):
+                if max_steps is not None and len(s.records) >= max_steps:
+                    return False
+                nxt = s.load_factor + np.sign(target - s.load_factor) * min(nominal, abs(target - s.load_factor))
+                # one nominal increment at a time (cut-backs inside), so progress is regular
+                try:
+                    s.advance_to(float(nxt) if abs(target - nxt) > 1e-12 * max(1.0, abs(target)) else target,
+                                 nominal_increment=nominal)
+                except ConvergenceError as err:
+                    log.warning("stopped: %s", err)
+                    self.stopped = str(err)
+                    return False
+            self.segment += 1
+        return True
+
+    # ------------------------------------------------------------------ history, plot, json
+    def write_history(self) -> None:
+        if self.comm.rank != 0:
+            return
+        from hcg_fe2.io.atomic import atomic_open
+
+        with atomic_open(self.outdir / "history.csv", "w", newline="") as fh:
+            fh.write("# hcg_fe2 FE² run history; units: mm, N, s; reactions = forces of the supports on the "
+                     "specimen, displacements = mean over the surface nodes\n")
+            w = csv.writer(fh)
+            w.writerow(self.columns)
+            for r in self.rows:
+                w.writerow([f"{v:.12e}" if isinstance(v, float) else v for v in r])
+
+    def plot(self) -> None:
+        if self.comm.rank != 0 or not self.rows:
+            return
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        spec = self.cfg.get("output", {}).get("plot", {})
+        c = "xyz"[self._load_component()]
+        xkey = spec.get("x", f"{self._load_surface()}.u{c}_mm")
+        ykey = spec.get("y", f"{self._load_surface()}.F{c}_N")
+        cols = {k: i for i, k in enumerate(self.columns)}
+        for key in (xkey, ykey):
+            if key not in cols:
+                raise InputError(f"output.plot key {key!r} is not a history column; columns: {', '.join(self.columns)}")
+        data = np.array([[float(v) for v in r] for r in self.rows])
+        x = np.concatenate([[0.0], data[:, cols[xkey]]]) * float(spec.get("x_scale", 1.0))
+        y = np.concatenate([[0.0], data[:, cols[ykey]]]) * float(spec.get("y_scale", 1.0))
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        ax.plot(x, y, "o-", ms=3)
+        ax.set_xlabel(spec.get("x_label", xkey))
+        ax.set_ylabel(spec.get("y_label", ykey))
+        ax.set_title(self.cfg.get("title", "hcg_fe2 FE²"))
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        tmp = self.outdir / ".load_displacement.tmp.png"
+        fig.savefig(tmp, dpi=120)
+        plt.close(fig)
+        os.replace(tmp, self.outdir / "load_displacement.png")
+
+    def statistics(self) -> dict:
+        """Material statistics summed over ranks and timers (max over ranks)."""
+        from mpi4py import MPI
+
+        mat = self.problem.material
+        st = mat.statistics()
+        inner = getattr(mat, "inner", mat)
+        extra = inner.statistics() if inner is not mat else {}
+        keys = sorted(set(st) | set(extra))
+        merged = {k: st.get(k, extra.get(k)) for k in keys}
+        tot = {k: self.comm.allreduce(v, op=MPI.SUM) for k, v in merged.items() if isinstance(v, (int, float))}
+        timers = {k: self.comm.allreduce(v, op=MPI.MAX) for k, v in self.problem.timers.items()}
+        tot["active_fraction"] = mat.active_fraction(self.comm) if hasattr(mat, "active_fraction") else None
+        return {"material": tot, "timers_max_over_ranks_s": timers}
+
+    def write_run_json(self, wall: float, completed: bool) -> dict:
+        stats = self.statistics()
+        if self.comm.rank != 0:
+            return stats
+        import dolfinx
+        import numba
+
+        import hcg_fe2
+        from hcg_fe2.io.atomic import atomic_open
+
+        s = self.solver
+        info = {"config": self.cfg, "completed": completed, "stopped": getattr(self, "stopped", None),
+                "ranks": self.comm.size,
+                "mesh": {"cells": self.macro_mesh.n_cells, "element_size_mm": self.macro_mesh.element_size,
+                         "surfaces": self.macro_mesh.surfaces, "shape": self.macro_mesh.shape},
+                "material": self.problem.material.name, "statistics": stats,
+                "steps": len(s.records), "load_factor": s.load_factor, "attempts": s.total_attempts,
+                "cutbacks": s.total_cutbacks, "wall_time_s": wall, "setup_time_s": self.setup_time,
+                "newton": [{"step": r.step, "load_factor": r.load_factor, "iterations": r.iterations,
+                            "attempts": r.attempts, "residuals": r.residuals, "rates": r.rates,
+                            "failures": r.failures} for r in s.records],
+                "versions": {"hcg_fe2": hcg_fe2.__version__, "python": platform.python_version(),
+                             "numpy": np.__version__, "numba": numba.__version__, "dolfinx": dolfinx.__version__}}
+        with atomic_open(self.outdir / "run.json", "w") as fh:
+            json.dump(info, fh, indent=2, default=_json_default)
+        return stats
+
+    # ------------------------------------------------------------------ fields
+    def open_fields(self, append: bool = False) -> None:
+        if not (self.fields_every and self.cfg.get("output", {}).get("xdmf", True)):
+            return
+        from dolfinx.io import XDMFFile
+
+        path = self.outdir / "fields.xdmf"
+        if append and path.is_file():
+            k = 1
+            while (self.outdir / f"fields_restart{k}.xdmf").exists():
+                k += 1
+            path = self.outdir / f"fields_restart{k}.xdmf"
+        self._xdmf = XDMFFile(self.comm, str(path), "w")
+        self._xdmf.write_mesh(self.macro_mesh.mesh)
+
+    def write_fields(self) -> None:
+        if self._xdmf is None:
+            return
+        t = float(self.solver.load_factor)
+        self.problem.u.x.scatter_forward()
+        self._xdmf.write_function(self.problem.u, t)
+        for f in self.problem.cell_functions():
+            self._xdmf.write_function(f, t)
+
+    def close_fields(self) -> None:
+        if self._xdmf is not None:
+            self._xdmf.close()
+            self._xdmf = None
+
+    # ------------------------------------------------------------------ checkpoint
+    def _node_input_index(self):
+        """(n_local_blocks,) input (gmsh) node index of every P1 dof block of this rank."""
+        msh, V = self.macro_mesh.mesh, self.problem.V
+        n_blocks = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+        cd = V.dofmap.list.array.reshape(-1, 4)
+        gd = msh.geometry.dofmap.array.reshape(-1, 4)
+        out = np.full(n_blocks, -1, np.int64)
+        out[cd.ravel()] = np.asarray(msh.geometry.input_global_indices, np.int64)[gd.ravel()]
+        if np.any(out < 0):
+            raise RuntimeError("P1 dofs not covered by the cell geometry")
+        return out
+
+    def save_checkpoint(self) -> None:
+        """Committed state in partition-independent form (collective)."""
+        from hcg_fe2.io.atomic import atomic_open, atomic_path
+
+        p, s = self.problem, self.solver
+        n_own = p.V.dofmap.index_map.size_local
+        idx = self._node_input_index()[:n_own]
+        u = p.u_committed[:3 * n_own].reshape(-1, 3)
+        nodes = self.comm.gather((idx, u), root=0)
+        points = self.comm.gather((p.global_index, p.material.checkpoint_points()), root=0)
+        if self.comm.rank == 0:
+            ids = np.concatenate([a for a, _ in nodes])
+            uu = np.zeros((int(ids.max()) + 1 if ids.size else 0, 3))
+            uu[ids] = np.concatenate([b for _, b in nodes])
+            by_cell = [None] * self.macro_mesh.n_cells
+            for gi, items in points:
+                for c, it in zip(gi, items):
+                    by_cell[int(c)] = it
+            d = self.outdir / "checkpoint"
+            d.mkdir(parents=True, exist_ok=True)
+            with atomic_path(d / "state.pkl") as tmp:
+                with open(tmp, "wb") as fh:
+                    pickle.dump({"u": uu, "points": by_cell}, fh, protocol=4)
+            with atomic_open(d / "manifest.json", "w") as fh:
+                json.dump({"step": len(s.records), "load_factor": s.load_factor, "increment": s.increment,
+                           "segment": self.segment, "ranks": self.comm.size, "rows": self.rows,
+                           "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
+                           "attempts": s.total_attempts, "cutbacks": s.total_cutbacks,
+                           "cells": self.macro_mesh.n_cells}, fh, default=_json_default)
+        self.comm.barrier()
+
+    def load_checkpoint(self) -> None:
+        """Restore the state written by :meth:`save_checkpoint` (any partition)."""
+        from hcg_fe2.fe2.newton import StepRecord
+
+        d = self.outdir / "checkpoint"
+        if self.comm.rank == 0:
+            manifest = json.loads((d / "manifest.json").read_text())
+        else:
+            manifest = None
+        manifest = self.comm.bcast(manifest, root=0)
+        if manifest["cells"] != self.macro_mesh.n_cells:
+            raise InputError(f"checkpoint in {d} has {manifest['cells']} cells, this mesh {self.macro_mesh.n_cells}: "
+                             "keep the same configuration")
+        with open(d / "state.pkl", "rb") as fh:
+            data = pickle.load(fh)
+        p, s = self.problem, self.solver
+        idx = self._node_input_index()
+        p.u.x.array[:] = data["u"][idx].ravel()
+        p.u.x.scatter_forward()
+        p.u_committed = p.u.x.array.copy()
+        p.material.restore_points([data["points"][int(c)] for c in p.global_index])
+        del data
+        s.load_factor = float(manifest["load_factor"])
+        s.increment = manifest["increment"]
+        s.total_attempts, s.total_cutbacks = int(manifest["attempts"]), int(manifest["cutbacks"])
+        self.rows = [list(r) for r in manifest["rows"]]
+        s.records = [StepRecord(step=int(r[0]), load_factor=float(r[1]), iterations=0, attempts=0, residuals=[],
+                                rates=[], active_fraction=float("nan"), wall_time=0.0, evaluations=0)
+                     for r in self.rows]
+        self.segment = int(manifest["segment"])
+        self._elapsed0 = float(manifest["elapsed_s"])
+        p.set_load(s.load_factor)
+
+
+def _json_default(obj):
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | None = None) -> FE2Summary:
+    """Run a validated FE² configuration (collective); ``restart`` continues from the checkpoint.
+
+    Args:
+        cfg: output of :func:`resolve_config`.
+        outdir: output folder (created).
+        comm: MPI communicator (default COMM_WORLD).
+        restart: continue from ``outdir/checkpoint``.
+        max_steps: stop after this many converged increments in total (testing of restarts).
+    """
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    outdir = Path(outdir)
+    if comm.rank == 0:
+        outdir.mkdir(parents=True, exist_ok=True)
+    comm.barrier()
+    t_wall = time.perf_counter()
+    r = FE2Run(cfg, comm, outdir)
+    if restart:
+        r.load_checkpoint()
+        log.info("restarted from step %d (λ = %.6g)", len(r.solver.records), r.solver.load_factor)
+    log.info("FE² %s: %d cells, %d rank(s), material %s, path %s × %d increments", cfg.get("title", ""),
+             r.macro_mesh.n_cells, comm.size, r.problem.material.name, r.path, r.steps_per_segment)
+    r.open_fields(append=restart)
+    if not restart and r.fields_every:
+        r.write_fields()
+    completed = r.loop(max_steps)
+    r.write_history()
+    r.close_fields()
+    if r.checkpoint_every:
+        r.save_checkpoint()
+    wall = time.perf_counter() - t_wall
+    stats = r.write_run_json(wall, completed)
+    r.plot()
+    s = r.solver
+    summary = FE2Summary(outdir=outdir, steps=len(s.records), load_factor=s.load_factor, wall_time=wall,
+                         cutbacks=s.total_cutbacks,
+                         active_fraction=stats["material"].get("active_fraction") or float("nan"),
+                         evaluations=int(stats["material"].get("evaluations", 0)),
+                         rve_solves=int(stats["material"].get("rve_solves", 0)), history_rows=len(r.rows),
+                         completed=completed)
+    r.problem.destroy()
+    return summary
+
+
+def read_history(path) -> dict:
+    """Read ``history.csv`` into {column: array}."""
+    import io
+
+    text = Path(path).read_text()
+    lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    header = next(reader)
+    data = np.array([[float(v) for v in row] for row in reader])
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+# ----------------------------------------------------------------------------------------------
+# command line
+# ----------------------------------------------------------------------------------------------
+
+def cmd_fe2(args) -> int:
+    """``hcg-fe2 fe2``: resolve the config (or the saved one on --restart), run, print a summary."""
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    if args.restart:
+        outdir = Path(args.restart)
+        saved = outdir / "config.resolved.json"
+        if args.config is None:
+            if not saved.is_file():
+                raise InputError(f"--restart {args.restart!r}: {saved} not found (not an hcg-fe2 fe2 run folder)")
+            cfg = resolve_config(config=json.loads(saved.read_text()), overrides=args.set)
+        else:
+            cfg = resolve_config(args.config, args.set)
+        if not (outdir / "checkpoint" / "manifest.json").is_file():
+            raise InputError(f"--restart {args.restart!r}: no checkpoint in {outdir}/checkpoint "
+                             "(set output.checkpoint_every)")
+    else:
+        if args.config is None or args.outdir is None:
+            raise InputError("hcg-fe2 fe2 needs CONFIG.toml and --outdir DIR (or --restart DIR)")
+        outdir = Path(args.outdir)
+        cfg = resolve_config(args.config, args.set)
+        if comm.rank == 0:
+            from hcg_fe2.io.atomic import atomic_open
+
+            outdir.mkdir(parents=True, exist_ok=True)
+            with atomic_open(outdir / "config.resolved.json", "w") as fh:
+                json.dump(cfg, fh, indent=2)
+    s = run(cfg, outdir, comm, restart=bool(args.restart), max_steps=args.max_steps)
+    if comm.rank == 0:
+        print(f"steps: {s.steps} (λ = {s.load_factor:.6g}{'' if s.completed else ', NOT completed'})\n"
+              f"cut-backs: {s.cutbacks}\nactive fraction: {s.active_fraction:.3f}\n"
+              f"Gauss-point evaluations: {s.evaluations} (RVE solves: {s.rve_solves})\n"
+              f"wall time: {s.wall_time:.1f} s\n"
+              f"outputs: {s.outdir}/history.csv, run.json, load_displacement.png, fields.xdmf")
+    return 0 if s.completed else 1
+
+
+def add_subparser(sub) -> None:
+    """Register ``fe2`` on the ``hcg-fe2`` subparsers (``sub = parser.add_subparsers(...)``)."""
+    f = sub.add_parser("fe2", help="run an FE² test (macro DOLFINx + RVE per Gauss point) from a TOML "
+                                   "configuration (mpirun-able)")
+    f.add_argument("config", nargs="?", default=None, help="FE² configuration (TOML, schema in README)")
+    f.add_argument("--outdir", default=None, help="output folder")
+    f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a configuration entry, e.g. --set load.steps=20 (repeatable)")
+    f.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
+    f.add_argument("--max-steps", type=int, default=None, help="stop after this many increments (testing)")
+    f.set_defaults(func=cmd_fe2)

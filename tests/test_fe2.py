@@ -1,0 +1,440 @@
+# SPDX-License-Identifier: MIT
+"""FE² on DOLFINx (issue 5, "Must show"): elastic equivalence, uniform strain, quadratic Newton,
+cut-backs, adaptive activation, runner outputs and restart.
+
+RVE-backed tests use one small periodic RVE (benchmark mix, L = 50 mm, ~85 particles) shared by
+all Gauss points of a 24-tetrahedron cube, so that every RVE solve stays cheap.
+"""
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from hcg_fe2.errors import InputError
+from hcg_fe2.fe2.material import (AdaptiveMaterial, DamageHardening, IsotropicElastic, LDPMHomogenizedElastic,
+                                  StrainNormIndicator, isotropic_tangent, point_seed)
+from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions, convergence_orders
+from hcg_fe2.fe2.problem import AffineDisplacement, Dirichlet, MacroProblem
+
+COMM = MPI.COMM_SELF
+SQ2 = np.sqrt(2.0)
+
+
+@pytest.fixture(scope="module")
+def cube():
+    from hcg_fe2.fe2.mesh import build_macro_mesh
+    from hcg_fe2.geometry.shapes import Prism
+
+    return build_macro_mesh(Prism(50.0, 50.0, 50.0), 50.0, COMM)
+
+
+@pytest.fixture(scope="module")
+def prism():
+    from hcg_fe2.fe2.mesh import build_macro_mesh
+    from hcg_fe2.geometry.shapes import Prism
+
+    return build_macro_mesh(Prism(50.0, 50.0, 100.0), 25.0, COMM)
+
+
+@pytest.fixture(scope="module")
+def rve_spec():
+    from hcg_fe2.fe2.materials import RVESpec
+    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.ldpm.material import get_material
+
+    return RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=50.0, seed=0,
+                   realizations=1, solver={"tolerance": 1e-13, "backend": "superlu"})
+
+
+def clamped(top_load=(0.0, 0.0, 0.01)):
+    """Bottom fully fixed, top fully prescribed: u_top = λ · top_load (non-uniform field)."""
+    out = [Dirichlet("bottom", c) for c in range(3)]
+    out += [Dirichlet("top", c, 0.0, float(top_load[c])) for c in range(3)]
+    return out
+
+
+def test_contract_trial_commit_revert():
+    m = DamageHardening(30e3, 0.2, 1e-4, 0.5, 3)
+    e = np.array([[3e-4, 0, 0, 0, 0, 0], [5e-5, 0, 0, 0, 0, 0], [0, 0, 2e-4, 1e-4, 0, 0]])
+    before = m.state()
+    r1 = m.update(e)
+    assert r1.stress.shape == (3, 6) and r1.tangent.shape == (3, 36) and r1.ok.all()
+    r2 = m.update(e)                                   # pure: same trial twice
+    assert np.array_equal(r1.stress, r2.stress) and np.array_equal(r1.tangent, r2.tangent)
+    for k, v in m.state().items():                     # committed untouched
+        assert np.array_equal(v, before[k])
+    m.revert()
+    m.update(e[:1], points=[2])                        # subset: other points keep the committed state
+    m.advance()
+    st = m.state()
+    assert np.array_equal(st["Strain"][2], e[0]) and not st["Strain"][:2].any()
+    assert st["kappa"][2] > 0 and not st["kappa"][:2].any()
+    assert m.evaluations.tolist() == [2, 2, 3]
+    # row-major tangent = dσ/dε by finite differences (non-symmetric)
+    m2 = DamageHardening(30e3, 0.2, 1e-4, 0.5, 1)
+    x = np.array([[2e-4, -3e-5, 1e-5, 4e-5, 0.0, 2e-5]])
+    C = m2.update(x).tangent.reshape(6, 6)
+    h = 1e-9
+    fd = np.column_stack([(m2.update(x + h * np.eye(6)[j]).stress - m2.update(x - h * np.eye(6)[j]).stress)[0] / (2 * h)
+                          for j in range(6)])
+    assert np.abs(C - fd).max() < 1e-5 * np.abs(C).max()
+    assert np.abs(C - C.T).max() > 1e-3 * np.abs(C).max()
+    assert 0 <= point_seed(3, 17) < 2**31 and point_seed(3, 17) == point_seed(3, 17) != point_seed(3, 18)
+
+
+def _ufl_reference(mm, C, bcs, lam):
+    """Plain UFL elasticity σ = C ε_M with the same mesh, BCs and MUMPS solver."""
+    import ufl
+    from petsc4py import PETSc
+
+    import dolfinx.fem.petsc as fpetsc
+    from dolfinx import fem
+
+    from hcg_fe2.fe2.problem import eps_mandel
+
+    V = fem.VectorFunctionSpace(mm.mesh, ("CG", 1))
+    u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+    Cu = ufl.as_matrix(np.asarray(C).tolist())
+    a = fem.form(ufl.inner(ufl.dot(Cu, eps_mandel(u)), eps_mandel(v)) * ufl.dx)
+    zero = fem.Constant(mm.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
+    L = fem.form(ufl.inner(zero, v) * ufl.dx)
+    fbcs = []
+    for d in bcs:
+        sub = V.sub(d.component)
+        dofs = fem.locate_dofs_topological(sub, 2, mm.surface_facets(d.surface))
+        fbcs.append(fem.dirichletbc(PETSc.ScalarType(d.value + lam * d.load), dofs, sub))
+    A = fpetsc.assemble_matrix(a, bcs=fbcs)
+    A.assemble()
+    b = fpetsc.assemble_vector(L)
+    fpetsc.apply_lifting(b, [a], bcs=[fbcs])
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    fpetsc.set_bc(b, fbcs)
+    ksp = PETSc.KSP().create(mm.mesh.comm)
+    ksp.setOperators(A)
+    ksp.setType("preonly")
+    ksp.getPC().setType("lu")
+    ksp.getPC().setFactorSolverType("mumps")
+    uh = fem.Function(V)
+    ksp.solve(b, uh.vector)
+    uh.x.scatter_forward()
+    return uh
+
+
+def test_ldpm_homogenized_elastic_equals_ufl_elasticity(prism, rve_spec):
+    from hcg_fe2.fe2.materials import homogenized_elastic
+
+    C = homogenized_elastic(rve_spec)
+    assert np.abs(C - C.T).max() < 1e-9 * np.abs(C).max()
+    assert abs(C[0, 3]) > 1e-4 * C[0, 0]            # anisotropic (one realization), not isotropic
+    bcs = clamped((0.01, -0.005, 0.02))
+    p = MacroProblem(prism, lambda n, gi: LDPMHomogenizedElastic.from_rve(rve_spec, n, gi), bcs)
+    assert np.array_equal(p.material.C, C)
+    solver = IncrementalSolver(p, NewtonOptions(rtol=1e-12, atol=1e-10))
+    rec = solver.advance_to(1.0)
+    assert rec[-1].iterations == 1
+    ref = _ufl_reference(prism, C, bcs, 1.0)
+    err = np.abs(p.u.x.array - ref.x.array).max() / np.abs(ref.x.array).max()
+    print(f"FE² (LDPM-homogenized elastic) vs UFL elasticity: max|Δu|/max|u| = {err:.2e}")
+    assert err < 1e-10
+    # the stresses too, and the reaction equals the one of the UFL solution
+    from dolfinx import fem
+
+    from hcg_fe2.fe2.problem import eps_mandel
+
+    e_ref = fem.Expression(eps_mandel(ref), np.array([[0.25, 0.25, 0.25]])).eval(p.owned_cells).reshape(-1, 6)
+    s = p.material.state()["Stress"]
+    assert np.abs(s - e_ref @ C.T).max() < 1e-10 * np.abs(s).max()
+
+
+def test_uniform_macro_strain_every_point_same_and_equals_single_rve(cube, rve_spec):
+    from hcg_fe2.fe2.materials import RVELibrary, RVEMaterial
+    from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
+
+    H = np.array([[-3e-5, 2e-5, 0.0], [0.0, -3e-5, 1e-5], [0.0, 0.0, 1.6e-4]])   # inelastic tension + shear
+    faces = ["xmin", "xmax", "ymin", "ymax", "bottom", "top"]
+    bcs = [AffineDisplacement(f, tuple(map(tuple, H))) for f in faces]
+    lib = RVELibrary(rve_spec)
+    p = MacroProblem(cube, lambda n, gi: RVEMaterial(lib, n, gi), bcs, reaction_surfaces=["top"])
+    solver = IncrementalSolver(p, NewtonOptions(rtol=1e-10), StepOptions(grow_factor=1.0))
+    solver.advance_to(1.0, nominal_increment=0.5)
+    E = p.material.state()["Strain"]
+    Hs = 0.5 * (H + H.T)
+    E_expected = np.array([Hs[0, 0], Hs[1, 1], Hs[2, 2], SQ2 * Hs[1, 2], SQ2 * Hs[0, 2], SQ2 * Hs[0, 1]])
+    assert np.abs(E - E_expected).max() < 1e-12 * np.abs(E_expected).max()
+    # a single RVE driven along the same path (0 → E/2 → E)
+    single = PeriodicRVESolver(lib.realization(rve_spec.seed).ops, rve_spec.material,
+                               SolverOptions.from_dict(rve_spec.solver))
+    for f in (0.5, 1.0):
+        r = single.update(f * E[0])
+        assert r.converged
+        single.advance()
+    S = p.material.state()["Stress"]
+    ds = np.abs(S - single.committed.stress[None, :]).max() / np.abs(single.committed.stress).max()
+    print(f"uniform strain: {S.shape[0]} points, max|σ_q − σ_RVE|/|σ_RVE| = {ds:.1e}; σ33 = "
+          f"{single.committed.stress[2]:.4f} MPa (linear {(lib.realization(0).elastic.tangent @ E[0])[2]:.4f})")
+    assert ds < 1e-10
+    assert (single.committed.tangent != lib.realization(0).elastic.tangent).any()   # inelastic state
+    # macro stress from the reaction of the top face: F = σ · e3 · area
+    F = p.reactions()["top"]
+    sig = single.committed.stress
+    t = np.array([sig[4] / SQ2, sig[3] / SQ2, sig[2]]) * 2500.0
+    assert np.abs(F - t).max() < 1e-8 * np.abs(t).max()
+
+
+def _rve_snapshot(m):
+    return {p: (s.committed.q.copy(), s.committed.facets.stress.copy(), s.committed.facets.max_normal_strain.copy(),
+                s.committed.stress.copy(), s.committed.tangent.copy()) for p, s in m._solvers.items()}
+
+
+RVE_BCS = clamped((0.002, 0.0, 0.008))
+
+
+@pytest.fixture(scope="module")
+def rve_direct_run(cube, rve_spec):
+    """All-active RVE FE² on the clamped cube: λ = 0.5, 0.75, 1 (nonlinear, hardening)."""
+    from hcg_fe2.fe2.materials import make_rve_material
+
+    p = MacroProblem(cube, lambda n, gi: make_rve_material(rve_spec, n, gi, None), RVE_BCS)
+    s = IncrementalSolver(p, NewtonOptions(rtol=1e-11, atol=1e-12, max_iterations=10), StepOptions(grow_factor=1.0))
+    recs = s.advance_to(0.5)
+    half = (_rve_snapshot(p.material), p.u.x.array.copy())
+    recs += s.advance_to(1.0, nominal_increment=0.25)
+    return p, recs, half
+
+
+def test_newton_converges_quadratically_with_rve_tangent(rve_direct_run):
+    p, recs, _ = rve_direct_run
+    for r in recs:
+        print(f"RVE FE² step λ = {r.load_factor:.2f}: {r.iterations} corrections, residuals "
+              + " ".join(f"{x:.1e}" for x in r.residuals) + "; orders " + " ".join(f"{x:.2f}" for x in r.rates))
+    forces = [r.load_factor for r in recs]
+    assert forces == [0.5, 0.75, 1.0]
+    nonlinear = [r for r in recs if r.iterations >= 3]
+    assert nonlinear, "the test must reach the nonlinear (hardening) range"
+    assert (p.material.rve_solves > 0).all()
+    assert any((s.committed.tangent != s.elastic_tangent).any() for s in p.material._solvers.values())
+    best = [max(r.rates) for r in nonlinear if r.rates]
+    assert best and max(best) > 1.9 and np.median(best) > 1.8, best
+    assert all(r.iterations <= 6 for r in recs)
+
+
+def test_newton_converges_quadratically_hardening_model(prism):
+    """Same with the analytic hardening material-point model (non-proportional path)."""
+    bcs = clamped((0.0, 0.0, 0.0))
+    bcs = [d if d.surface != "top" or d.component != 2 else Dirichlet("top", 2, 0.0, 0.03) for d in bcs]
+    bcs = [d if d.surface != "top" or d.component != 0 else Dirichlet("top", 0, 0.0, 0.01) for d in bcs]
+    p = MacroProblem(prism, lambda n, gi: DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi), bcs)
+    solver = IncrementalSolver(p, NewtonOptions(rtol=1e-12, atol=1e-10), StepOptions(grow_factor=1.0))
+    recs = solver.advance_to(1.0, nominal_increment=0.25)
+    for r in recs:
+        print(f"hardening model λ = {r.load_factor:.2f}: {r.iterations} corrections, orders "
+              + " ".join(f"{x:.2f}" for x in r.rates))
+    rates = [x for r in recs for x in r.rates]
+    assert rates and np.median(rates) > 1.8 and max(rates) > 1.9
+
+
+def test_cutback_restores_committed_state_exactly(prism):
+    def make(n, gi):
+        return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi, max_strain_increment=2.5e-4)
+
+    bcs = clamped((0.01, 0.0, 0.06))
+    a = MacroProblem(prism, make, bcs)
+    snapshots = []
+    orig_restore = a.restore
+
+    def restore_and_check():
+        orig_restore()
+        snapshots.append(({k: v.copy() for k, v in a.material.state().items()}, a.u.x.array.copy()))
+
+    a.restore = restore_and_check
+    sa = IncrementalSolver(a, NewtonOptions(rtol=1e-11), StepOptions(grow_factor=1.0))
+    committed0 = ({k: v.copy() for k, v in a.material.state().items()}, a.u.x.array.copy())
+    ra = sa.advance_to(1.0, nominal_increment=1.0)
+    assert sa.total_cutbacks >= 1 and snapshots
+    # after the first failure, the committed state is exactly the one before the attempt
+    st, u = snapshots[0]
+    for k, v in committed0[0].items():
+        assert np.array_equal(st[k], v), k
+    assert np.array_equal(u, committed0[1])
+    # and the run equals one that took the small increments from the start (bitwise)
+    inc = ra[0].load_factor
+    b = MacroProblem(prism, make, bcs)
+    sb = IncrementalSolver(b, NewtonOptions(rtol=1e-11), StepOptions(grow_factor=1.0))
+    rb = sb.advance_to(1.0, nominal_increment=inc)
+    assert sb.total_cutbacks == 0
+    assert [r.load_factor for r in ra] == [r.load_factor for r in rb]
+    assert np.array_equal(a.u.x.array, b.u.x.array)
+    for k, v in a.material.state().items():
+        assert np.array_equal(v, b.material.state()[k])
+    print(f"cut-backs {sa.total_cutbacks}: increments {[round(r.load_factor, 4) for r in ra]}, identical to the "
+          "direct run")
+
+
+def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
+    """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
+    state is untouched, and the retried (halved) increments give bitwise the direct result."""
+    from hcg_fe2.fe2.materials import make_rve_material
+
+    b, _, (half_rves, half_u) = rve_direct_run
+    a = MacroProblem(cube, lambda n, gi: make_rve_material(rve_spec, n, gi, None), RVE_BCS)
+    sa = IncrementalSolver(a, NewtonOptions(rtol=1e-11, atol=1e-12, max_iterations=10), StepOptions(grow_factor=1.0))
+    sa.advance_to(0.5)
+    calls = {"n": 0}
+    orig_update, orig_restore = a.update_material, a.restore
+    seen = []
+
+    def failing_update():
+        calls["n"] += 1
+        ok, nf = orig_update()
+        return (False, 1) if calls["n"] == 3 else (ok, nf)   # fail at the 2nd correction
+
+    def restore_and_snapshot():
+        orig_restore()
+        seen.append((_rve_snapshot(a.material), a.u.x.array.copy()))
+
+    a.update_material, a.restore = failing_update, restore_and_snapshot
+    recs = sa.advance_to(1.0, nominal_increment=0.5)
+    assert sa.total_cutbacks == 1 and len(seen) == 1 and [r.load_factor for r in recs] == [0.75, 1.0]
+    rves, u = seen[0]                                   # right after the cut-back: the λ = 0.5 state
+    assert np.array_equal(u, half_u) and rves.keys() == half_rves.keys()
+    for p, arrs in half_rves.items():
+        for x, y in zip(arrs, rves[p]):
+            assert np.array_equal(x, y)
+    assert np.array_equal(a.u.x.array, b.u.x.array)      # and the retried increments = direct run
+    fa, fb = _rve_snapshot(a.material), _rve_snapshot(b.material)
+    for p in fb:
+        for x, y in zip(fa[p], fb[p]):
+            assert np.array_equal(x, y)
+    print(f"RVE cut-back: committed states of {len(fb)} RVEs restored bitwise; retried increments equal the "
+          "direct run bitwise")
+
+
+def test_elastic_range_activates_no_rve_and_matches_all_active(cube, rve_spec):
+    from hcg_fe2.fe2.materials import make_rve_material
+
+    bcs = clamped((2e-4, -1e-4, 1.2e-3))
+    runs = {}
+    for label, thr in (("adaptive", 0.8), ("all_active", None)):
+        p = MacroProblem(cube, lambda n, gi, thr=thr: make_rve_material(rve_spec, n, gi, thr), bcs)
+        s = IncrementalSolver(p, NewtonOptions(rtol=1e-11))
+        recs = s.advance_to(1.0, nominal_increment=0.5)
+        runs[label] = (p, [p.reactions()["top"]], recs)
+    pa, pb = runs["adaptive"][0], runs["all_active"][0]
+    assert isinstance(pa.material, AdaptiveMaterial)
+    ind = pa.material.state()["indicator"]
+    print(f"elastic range: max indicator {ind.max():.3f}, active fraction {pa.material.active_fraction():.2f}, "
+          f"RVE solves adaptive {pa.material.inner.rve_solves.sum()} / all active {pb.material.rve_solves.sum()}")
+    assert 0.1 < ind.max() < 0.8
+    assert pa.material.active_fraction() == 0.0 and pa.material.inner.n_rves == 0
+    assert pa.material.inner_evaluations.sum() == 0
+    assert pb.material.rve_solves.sum() >= pb.n_points
+    du = np.abs(pa.u.x.array - pb.u.x.array).max() / np.abs(pb.u.x.array).max()
+    fa, fb = runs["adaptive"][1][0], runs["all_active"][1][0]
+    df = np.abs(fa - fb).max() / np.abs(fb).max()
+    print(f"adaptive vs all-active: max|Δu|/max|u| = {du:.1e}, |ΔF|/|F| = {df:.1e}")
+    assert du < 1e-8 and df < 1e-8
+
+
+def test_adaptive_activation_with_hardening_model(prism):
+    """Activation is committed with the step, never lost, and exact below the threshold."""
+    bcs = clamped((0.0, 0.0, 0.03))
+    ref = MacroProblem(prism, lambda n, gi: DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi), bcs)
+    ad = MacroProblem(prism, lambda n, gi: AdaptiveMaterial(DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi),
+                                                            StrainNormIndicator(1e-4), 0.9), bcs)
+    fr = []
+    for p in (ref, ad):
+        s = IncrementalSolver(p, NewtonOptions(rtol=1e-11))
+        for lam in (0.1, 0.4, 0.7, 1.0):
+            s.advance_to(lam)
+            if p is ad:
+                fr.append(ad.material.active_fraction())
+    assert fr[0] == 0.0 and 0.0 < fr[1] and fr == sorted(fr) and fr[-1] > 0.5
+    assert np.abs(ref.u.x.array - ad.u.x.array).max() < 1e-12 * np.abs(ref.u.x.array).max()
+    act = ad.material.state()["active"]
+    assert (ad.material.inner_evaluations[~act] == 0).all()
+
+
+def test_isotropic_elastic_and_dg0_fields(prism, tmp_path):
+    from dolfinx.io import XDMFFile
+
+    p = MacroProblem(prism, lambda n, gi: IsotropicElastic(30e3, 0.2, n, gi),
+                     [Dirichlet("bottom", 2), Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("top", 2, 0.0, 0.01)])
+    IncrementalSolver(p).advance_to(1.0)
+    s = p.material.state()["Stress"]
+    assert np.allclose(s[:, 2], 30e3 * 1e-4, rtol=1e-10) and np.abs(s[:, [0, 1, 3, 4, 5]]).max() < 1e-8
+    F = p.reactions()
+    assert abs(F["top"][2] - 3.0 * 2500.0) < 1e-8 * 7500 and abs(F["top"][2] + F["bottom"][2]) < 1e-8 * 7500
+    assert np.allclose(isotropic_tangent(30e3, 0.2), p.material.C)
+    fields = p.cell_functions()
+    names = [f.name for f in fields]
+    assert names[:2] == ["stress_MPa", "strain"] and "secant_damage" in names
+    with XDMFFile(COMM, str(tmp_path / "f.xdmf"), "w") as x:
+        x.write_mesh(prism.mesh)
+        x.write_function(p.u, 1.0)
+        for f in fields:
+            x.write_function(f, 1.0)
+    assert (tmp_path / "f.h5").stat().st_size > 0
+
+
+def test_convergence_orders_helper():
+    r = [1.0, 1e-2, 1e-4, 1e-8]
+    assert np.allclose(convergence_orders(r), [1.0, 2.0])
+    assert convergence_orders([1.0, 1e-3, 1e-9], floor=1e-8) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# the runner
+# ----------------------------------------------------------------------------------------------
+
+def _cfg(outdir_fields=0, checkpoint=0):
+    from hcg_fe2.fe2.run import resolve_config
+
+    return resolve_config(Path(__file__).parents[1] / "demos" / "configs" / "fe2_prism_tension.toml",
+                          ["material.model='damage_hardening'", "material.E=30000.0", "material.nu=0.2",
+                           "material.k0=1e-4", "material.p=0.5", "load.steps=6", "mesh.element_size=50.0",
+                           f"output.fields_every={outdir_fields}", f"output.checkpoint_every={checkpoint}"])
+
+
+def test_runner_outputs_and_restart(tmp_path):
+    from hcg_fe2.fe2.run import read_history, run
+
+    full = run(copy.deepcopy(_cfg(2, 0)), tmp_path / "full", COMM)
+    assert full.completed and full.steps == 6
+    for name in ("history.csv", "run.json", "load_displacement.png", "fields.xdmf", "fields.h5"):
+        assert (tmp_path / "full" / name).is_file(), name
+    info = json.loads((tmp_path / "full" / "run.json").read_text())
+    assert info["steps"] == 6 and info["statistics"]["material"]["evaluations"] > 0
+    h = read_history(tmp_path / "full" / "history.csv")
+    assert h["top.Fz_N"][-1] > 0 and np.all(np.diff(h["top.uz_mm"]) > 0)
+    part = run(copy.deepcopy(_cfg(0, 2)), tmp_path / "rs", COMM, max_steps=3)
+    assert not part.completed and (tmp_path / "rs" / "checkpoint" / "state.pkl").is_file()
+    rest = run(copy.deepcopy(_cfg(0, 2)), tmp_path / "rs", COMM, restart=True)
+    assert rest.completed and rest.steps == 6
+    g = read_history(tmp_path / "rs" / "history.csv")
+    for key in ("top.Fz_N", "bottom.Fz_N", "top.uz_mm", "load_factor"):
+        assert np.allclose(g[key], h[key], rtol=0, atol=1e-10 * np.abs(h[key]).max()), key
+
+
+def test_runner_rejects_bad_configs():
+    from hcg_fe2.fe2.run import resolve_config
+
+    base = Path(__file__).parents[1] / "demos" / "configs" / "fe2_prism_tension.toml"
+    for bad, words in ((["mesh.spacing=3.0"], "unknown key 'spacing'"),
+                       (["material.model='foo'"], "material.model"),
+                       (["bc.1.uz=1.0"], "no bc has a 'load'"),
+                       (["load.cutback_factor=1.5"], "cutback_factor"),
+                       (["newton.max_iterations=0"], "max_iterations"),
+                       (["material.rve.realizations=0"], "realizations")):
+        with pytest.raises(InputError, match=words.replace("(", r"\(")):
+            resolve_config(base, bad)
+    from hcg_fe2.fe2.mesh import build_macro_mesh
+    from hcg_fe2.geometry.shapes import Prism
+
+    mm = build_macro_mesh(Prism(50.0, 50.0, 50.0), 50.0, COMM)
+    with pytest.raises(InputError, match="surface 'left' is unknown"):
+        MacroProblem(mm, lambda n, gi: IsotropicElastic(30e3, 0.2, n, gi), [Dirichlet("left", 2, 0.0, 1.0)])

@@ -1,0 +1,130 @@
+# SPDX-License-Identifier: MIT
+"""FE² under MPI (issue 5): 1 vs 2 ranks give the same reaction history, and every Gauss point is
+evaluated exactly once per material update, on its owner rank.
+
+Run with ``mpirun -n 2 ... -m pytest -m mpi tests/test_fe2_mpi.py``; the COMM_WORLD run is
+compared with a COMM_SELF (1-rank) run of the same problem on rank 0. Serially both are 1-rank
+runs (the test still checks the counters and the bookkeeping).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from hcg_fe2.fe2.material import DamageHardening
+from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
+from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
+
+WORLD = MPI.COMM_WORLD
+
+
+def _mesh(comm, size, h):
+    from hcg_fe2.fe2.mesh import build_macro_mesh
+    from hcg_fe2.geometry.shapes import Prism
+
+    return build_macro_mesh(Prism(*size), h, comm)
+
+
+def _bcs(top):
+    return [Dirichlet("bottom", c) for c in range(3)] + [Dirichlet("top", c, 0.0, float(top[c])) for c in range(3)]
+
+
+def _history(comm, size, h, factory, top, path, nominal):
+    """Reactions after every increment, per-cell counters and committed per-cell arrays (rank 0)."""
+    mm = _mesh(comm, size, h)
+    p = MacroProblem(mm, factory, _bcs(top))
+    rows = []
+
+    def record(rec):
+        r = p.reactions()
+        rows.append(np.concatenate([r["top"], r["bottom"], p.surface_displacements()["top"]]))
+
+    s = IncrementalSolver(p, NewtonOptions(rtol=1e-10), StepOptions(grow_factor=1.0), on_step=record)
+    for lam in path:
+        s.advance_to(lam, nominal_increment=nominal)
+    m = p.material
+    inner = getattr(m, "inner", None)
+    out = {"reactions": np.array(rows), "calls": p.n_material_calls,
+           "evaluations": p.gather_by_global_cell(m.evaluations),
+           "local_evaluations": int(m.evaluations.sum()), "n_points": p.n_points,
+           "stress": p.gather_by_global_cell(m.state()["Stress"])}
+    if inner is not None:
+        out["active"] = p.gather_by_global_cell(m.state()["active"])
+        out["rve_solves"] = p.gather_by_global_cell(inner.rve_solves)
+        out["inner_evaluations"] = p.gather_by_global_cell(inner.evaluations)
+    if hasattr(m, "rve_solves"):
+        out["rve_solves"] = p.gather_by_global_cell(m.rve_solves)
+    p.destroy()
+    return out, mm.n_cells
+
+
+def _on_rank0(check) -> None:
+    """Run ``check`` on rank 0 only; its failure fails every rank (no rank left waiting)."""
+    err = None
+    if WORLD.rank == 0:
+        try:
+            check()
+        except Exception as exc:  # reported on every rank below
+            err = f"{type(exc).__name__}: {exc}"
+    err = WORLD.bcast(err, root=0)
+    assert err is None, err
+
+
+def _compare(world, self_, n_cells, label):
+    a, b = world, self_
+    scale = np.abs(b["reactions"]).max()
+    d = np.abs(a["reactions"] - b["reactions"]).max() / scale
+    print(f"{label}: {len(b['reactions'])} increments, max |F_2 ranks − F_1 rank| / max|F| = {d:.1e}")
+    assert a["reactions"].shape == b["reactions"].shape
+    assert d < 1e-10, d
+    # every Gauss point evaluated exactly once per material update, on one rank only
+    assert a["calls"] == b["calls"]
+    assert np.all(a["evaluations"] == a["calls"]) and np.all(b["evaluations"] == b["calls"])
+    assert np.array_equal(a["evaluations"], b["evaluations"])
+    ds = np.abs(a["stress"] - b["stress"]).max() / np.abs(b["stress"]).max()
+    assert ds < 1e-9, ds
+    for key in ("active", "rve_solves", "inner_evaluations"):
+        if key in b:
+            assert np.array_equal(a[key], b[key]), key
+
+
+@pytest.mark.mpi
+def test_one_and_two_ranks_same_reactions_and_one_evaluation_per_point():
+    def factory(n, gi):
+        return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi)
+
+    args = ((50.0, 50.0, 100.0), 20.0, factory, (0.01, -0.005, 0.03), [0.5, 1.0], 0.25)
+    world, n_cells = _history(WORLD, *args)
+    total = WORLD.allreduce(world["local_evaluations"])
+    assert total == n_cells * world["calls"]          # summed over ranks: once per point and update
+    assert WORLD.allreduce(world["n_points"]) == n_cells
+    _on_rank0(lambda: _compare(world, _history(MPI.COMM_SELF, *args)[0], n_cells,
+                               f"damage model on {n_cells} cells, {WORLD.size} vs 1 rank(s)"))
+
+
+@pytest.mark.mpi
+def test_rve_pool_seeds_from_global_cells_rank_independent():
+    """Adaptive RVEs with a pool of 2 geometry realizations, chosen by global cell index."""
+    from hcg_fe2.fe2.materials import RVESpec, make_rve_material
+    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.ldpm.material import get_material
+
+    spec = RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=50.0, seed=3,
+                   realizations=2, solver={"tolerance": 1e-12, "backend": "superlu"})
+    keys = {spec.geometry_key(c) for c in range(24)}
+    assert len(keys) == 2
+
+    def factory(n, gi):
+        return make_rve_material(spec, n, gi, 0.8)
+
+    args = ((50.0, 50.0, 50.0), 50.0, factory, (0.0, 0.0, 0.007), [1.0], 0.5)
+    world, n_cells = _history(WORLD, *args)
+    assert WORLD.allreduce(world["local_evaluations"]) == n_cells * world["calls"]
+    def check():
+        assert world["active"].any() and world["rve_solves"].sum() > 0
+        _compare(world, _history(MPI.COMM_SELF, *args)[0], n_cells,
+                 f"adaptive RVE pool on {n_cells} cells, {WORLD.size} vs 1 rank(s)")
+        print(f"active {int(world['active'].sum())}/{n_cells}, RVE solves {int(world['rve_solves'].sum())}")
+
+    _on_rank0(check)
