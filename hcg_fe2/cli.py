@@ -144,30 +144,10 @@ def _cmd_run(args) -> int:
     from mpi4py import MPI
 
     from hcg_fe2.discrete.run import resolve_config, run
+    from hcg_fe2.io.results import prepare_run_folder
 
     comm = MPI.COMM_WORLD
-    if args.restart:
-        outdir = Path(args.restart)
-        saved = outdir / "config.resolved.json"
-        if args.config is None:
-            if not saved.is_file():
-                raise InputError(f"--restart {args.restart!r}: {saved} not found (not an hcg-fe2 run folder)")
-            cfg = resolve_config(config=json.loads(saved.read_text()), overrides=args.set)
-        else:
-            cfg = resolve_config(args.config, args.set)
-        if not (outdir / "checkpoint" / "manifest.json").is_file():
-            raise InputError(f"--restart {args.restart!r}: no checkpoint in {outdir}/checkpoint")
-    else:
-        if args.config is None or args.outdir is None:
-            raise InputError("hcg-fe2 run needs CONFIG.toml and --outdir DIR (or --restart DIR)")
-        outdir = Path(args.outdir)
-        cfg = resolve_config(args.config, args.set)
-        if comm.rank == 0:
-            from hcg_fe2.io.atomic import atomic_open
-
-            outdir.mkdir(parents=True, exist_ok=True)
-            with atomic_open(outdir / "config.resolved.json", "w") as fh:
-                json.dump(cfg, fh, indent=2)
+    outdir, cfg = prepare_run_folder(args, resolve_config, "run", comm)
     summary = run(cfg, outdir, comm, restart=bool(args.restart), max_steps=args.max_steps)
     if comm.rank == 0:
         print(f"steps: {summary.steps}\ntime: {summary.time:.6e} s (Δt = {summary.time_step:.4e} s)\n"

@@ -9,12 +9,8 @@ rank 0 (or collectively for XDMF) and atomically where they are replaced.
 """
 from __future__ import annotations
 
-import csv
-import io
 import json
 import logging
-import os
-import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -217,15 +213,11 @@ class DiscreteRun:
     def write_history(self) -> None:
         if self.comm.rank != 0:
             return
-        from hcg_fe2.io.atomic import atomic_open
+        from hcg_fe2.io.results import write_history_csv
 
-        with atomic_open(self.outdir / "history.csv", "w", newline="") as fh:
-            fh.write("# hcg_fe2 discrete run history; units: s, mm, rad, N, N·mm; reactions = forces of the "
-                     "supports on the specimen, set displacements = mean over the set\n")
-            w = csv.writer(fh)
-            w.writerow(self.columns)
-            for r in self.rows:
-                w.writerow([f"{v:.12e}" for v in r])
+        write_history_csv(self.outdir / "history.csv",
+                          "hcg_fe2 discrete run history; units: s, mm, rad, N, N·mm; reactions = forces of the "
+                          "supports on the specimen, set displacements = mean over the set", self.columns, self.rows)
 
     # ------------------------------------------------------------------ checkpoint
     def _checkpoint_dir(self) -> Path:
@@ -385,33 +377,11 @@ class DiscreteRun:
     def plot(self) -> None:
         if self.comm.rank != 0 or not self.rows:
             return
-        import matplotlib
+        from hcg_fe2.io.results import plot_history_columns
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        spec = self.cfg.get("output", {}).get("plot", {})
-        xkey, ykey = spec.get("x"), spec.get("y")
-        if xkey is None or ykey is None:
-            xkey, ykey = self._default_plot_keys()
-        data = np.array(self.rows)
-        cols = {c: i for i, c in enumerate(self.columns)}
-        for key in (xkey, ykey):
-            if key not in cols:
-                raise InputError(f"output.plot key {key!r} is not a history column; columns: {', '.join(self.columns)}")
-        x = data[:, cols[xkey]] * float(spec.get("x_scale", 1.0))
-        y = data[:, cols[ykey]] * float(spec.get("y_scale", 1.0))
-        fig, ax = plt.subplots(figsize=(5.5, 4))
-        ax.plot(x, y)
-        ax.set_xlabel(spec.get("x_label", xkey))
-        ax.set_ylabel(spec.get("y_label", ykey))
-        ax.set_title(self.cfg.get("title", "hcg_fe2 discrete LDPM"))
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        tmp = self.outdir / ".load_displacement.tmp.png"
-        fig.savefig(tmp, dpi=120)
-        plt.close(fig)
-        os.replace(tmp, self.outdir / "load_displacement.png")
+        plot_history_columns(self.outdir / "load_displacement.png", self.columns, self.rows,
+                             self.cfg.get("output", {}).get("plot", {}), self._default_plot_keys(),
+                             self.cfg.get("title", "hcg_fe2 discrete LDPM"))
 
     def _default_plot_keys(self):
         for b in self.cfg["bc"]:
@@ -425,11 +395,7 @@ class DiscreteRun:
     def write_run_json(self, wall: float) -> None:
         if self.comm.rank != 0:
             return
-        import dolfinx
-        import numba
-
-        import hcg_fe2
-        from hcg_fe2.io.atomic import atomic_open
+        from hcg_fe2.io.results import versions, write_json
 
         s = self.solver
         info = {"config": self.cfg, "specimen": self.specimen_info, "material": self.material.to_dict(),
@@ -437,20 +403,8 @@ class DiscreteRun:
                 "stable_step_governing_node": s.stable.node, "steps": s.step_count, "time_s": s.time,
                 "wall_time_s": wall, "setup_time_s": self.setup_time,
                 "final_energy_error": self.rows[-1][-1] if self.rows else None,
-                "versions": {"hcg_fe2": hcg_fe2.__version__, "python": platform.python_version(),
-                             "numpy": np.__version__, "numba": numba.__version__, "dolfinx": dolfinx.__version__}}
-        with atomic_open(self.outdir / "run.json", "w") as fh:
-            json.dump(info, fh, indent=2, default=_json_default)
-
-
-def _json_default(obj):
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
+                "versions": versions()}
+        write_json(self.outdir / "run.json", info)
 
 
 def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | None = None) -> RunSummary:
@@ -513,9 +467,6 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
 
 def read_history(path) -> dict:
     """Read ``history.csv`` into {column: array}."""
-    text = Path(path).read_text()
-    lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
-    reader = csv.reader(io.StringIO("\n".join(lines)))
-    header = next(reader)
-    data = np.array([[float(v) for v in row] for row in reader])
-    return {h: data[:, i] for i, h in enumerate(header)}
+    from hcg_fe2.io.results import read_history_csv
+
+    return read_history_csv(path)

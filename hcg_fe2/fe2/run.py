@@ -18,12 +18,9 @@ reports on rank 0, checkpoints/restart, and the output files of a run folder:
 """
 from __future__ import annotations
 
-import csv
 import json
 import logging
-import os
 import pickle
-import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +29,7 @@ import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
+from hcg_fe2.io.results import json_default
 
 log = logging.getLogger(__name__)
 
@@ -309,46 +307,22 @@ class FE2Run:
     def write_history(self) -> None:
         if self.comm.rank != 0:
             return
-        from hcg_fe2.io.atomic import atomic_open
+        from hcg_fe2.io.results import write_history_csv
 
-        with atomic_open(self.outdir / "history.csv", "w", newline="") as fh:
-            fh.write("# hcg_fe2 FE² run history; units: mm, N, s; reactions = forces of the supports on the "
-                     "specimen, displacements = mean over the surface nodes\n")
-            w = csv.writer(fh)
-            w.writerow(self.columns)
-            for r in self.rows:
-                w.writerow([f"{v:.12e}" if isinstance(v, float) else v for v in r])
+        write_history_csv(self.outdir / "history.csv",
+                          "hcg_fe2 FE² run history; units: mm, N, s; reactions = forces of the supports on the "
+                          "specimen, displacements = mean over the surface nodes", self.columns, self.rows)
 
     def plot(self) -> None:
         if self.comm.rank != 0 or not self.rows:
             return
-        import matplotlib
+        from hcg_fe2.io.results import plot_history_columns
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        spec = self.cfg.get("output", {}).get("plot", {})
         c = "xyz"[self._load_component()]
-        xkey = spec.get("x", f"{self._load_surface()}.u{c}_mm")
-        ykey = spec.get("y", f"{self._load_surface()}.F{c}_N")
-        cols = {k: i for i, k in enumerate(self.columns)}
-        for key in (xkey, ykey):
-            if key not in cols:
-                raise InputError(f"output.plot key {key!r} is not a history column; columns: {', '.join(self.columns)}")
-        data = np.array([[float(v) for v in r] for r in self.rows])
-        x = np.concatenate([[0.0], data[:, cols[xkey]]]) * float(spec.get("x_scale", 1.0))
-        y = np.concatenate([[0.0], data[:, cols[ykey]]]) * float(spec.get("y_scale", 1.0))
-        fig, ax = plt.subplots(figsize=(5.5, 4))
-        ax.plot(x, y, "o-", ms=3)
-        ax.set_xlabel(spec.get("x_label", xkey))
-        ax.set_ylabel(spec.get("y_label", ykey))
-        ax.set_title(self.cfg.get("title", "hcg_fe2 FE²"))
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        tmp = self.outdir / ".load_displacement.tmp.png"
-        fig.savefig(tmp, dpi=120)
-        plt.close(fig)
-        os.replace(tmp, self.outdir / "load_displacement.png")
+        surface = self._load_surface()
+        plot_history_columns(self.outdir / "load_displacement.png", self.columns, self.rows,
+                             self.cfg.get("output", {}).get("plot", {}), (f"{surface}.u{c}_mm", f"{surface}.F{c}_N"),
+                             self.cfg.get("title", "hcg_fe2 FE²"), from_origin=True, style="o-")
 
     def statistics(self) -> dict:
         """Material statistics summed over ranks and timers (max over ranks)."""
@@ -369,11 +343,7 @@ class FE2Run:
         stats = self.statistics()
         if self.comm.rank != 0:
             return stats
-        import dolfinx
-        import numba
-
-        import hcg_fe2
-        from hcg_fe2.io.atomic import atomic_open
+        from hcg_fe2.io.results import versions, write_json
 
         s = self.solver
         info = {"config": self.cfg, "completed": completed, "stopped": getattr(self, "stopped", None),
@@ -386,10 +356,8 @@ class FE2Run:
                 "newton": [{"step": r.step, "load_factor": r.load_factor, "iterations": r.iterations,
                             "attempts": r.attempts, "residuals": r.residuals, "rates": r.rates,
                             "failures": r.failures} for r in s.records],
-                "versions": {"hcg_fe2": hcg_fe2.__version__, "python": platform.python_version(),
-                             "numpy": np.__version__, "numba": numba.__version__, "dolfinx": dolfinx.__version__}}
-        with atomic_open(self.outdir / "run.json", "w") as fh:
-            json.dump(info, fh, indent=2, default=_json_default)
+                "versions": versions()}
+        write_json(self.outdir / "run.json", info)
         return stats
 
     # ------------------------------------------------------------------ fields
@@ -462,7 +430,7 @@ class FE2Run:
                            "segment": self.segment, "ranks": self.comm.size, "rows": self.rows,
                            "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
                            "attempts": s.total_attempts, "cutbacks": s.total_cutbacks,
-                           "cells": self.macro_mesh.n_cells}, fh, default=_json_default)
+                           "cells": self.macro_mesh.n_cells}, fh, default=json_default)
         self.comm.barrier()
 
     def load_checkpoint(self) -> None:
@@ -497,16 +465,6 @@ class FE2Run:
         self.segment = int(manifest["segment"])
         self._elapsed0 = float(manifest["elapsed_s"])
         p.set_load(s.load_factor)
-
-
-def _json_default(obj):
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
 
 
 def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | None = None) -> FE2Summary:
@@ -557,14 +515,9 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
 
 def read_history(path) -> dict:
     """Read ``history.csv`` into {column: array}."""
-    import io
+    from hcg_fe2.io.results import read_history_csv
 
-    text = Path(path).read_text()
-    lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
-    reader = csv.reader(io.StringIO("\n".join(lines)))
-    header = next(reader)
-    data = np.array([[float(v) for v in row] for row in reader])
-    return {h: data[:, i] for i, h in enumerate(header)}
+    return read_history_csv(path)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -575,30 +528,10 @@ def cmd_fe2(args) -> int:
     """``hcg-fe2 fe2``: resolve the config (or the saved one on --restart), run, print a summary."""
     from mpi4py import MPI
 
-    comm = MPI.COMM_WORLD
-    if args.restart:
-        outdir = Path(args.restart)
-        saved = outdir / "config.resolved.json"
-        if args.config is None:
-            if not saved.is_file():
-                raise InputError(f"--restart {args.restart!r}: {saved} not found (not an hcg-fe2 fe2 run folder)")
-            cfg = resolve_config(config=json.loads(saved.read_text()), overrides=args.set)
-        else:
-            cfg = resolve_config(args.config, args.set)
-        if not (outdir / "checkpoint" / "manifest.json").is_file():
-            raise InputError(f"--restart {args.restart!r}: no checkpoint in {outdir}/checkpoint "
-                             "(set output.checkpoint_every)")
-    else:
-        if args.config is None or args.outdir is None:
-            raise InputError("hcg-fe2 fe2 needs CONFIG.toml and --outdir DIR (or --restart DIR)")
-        outdir = Path(args.outdir)
-        cfg = resolve_config(args.config, args.set)
-        if comm.rank == 0:
-            from hcg_fe2.io.atomic import atomic_open
+    from hcg_fe2.io.results import prepare_run_folder
 
-            outdir.mkdir(parents=True, exist_ok=True)
-            with atomic_open(outdir / "config.resolved.json", "w") as fh:
-                json.dump(cfg, fh, indent=2)
+    comm = MPI.COMM_WORLD
+    outdir, cfg = prepare_run_folder(args, resolve_config, "fe2", comm)
     s = run(cfg, outdir, comm, restart=bool(args.restart), max_steps=args.max_steps)
     if comm.rank == 0:
         print(f"steps: {s.steps} (λ = {s.load_factor:.6g}{'' if s.completed else ', NOT completed'})\n"

@@ -13,12 +13,8 @@ library works in Mandel form (11, 22, 33, 23, 13, 12).
 """
 from __future__ import annotations
 
-import csv
-import json
 import logging
 import math
-import os
-import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +23,7 @@ import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
+from hcg_fe2.io.results import read_history_csv, save_figure, versions, write_history_csv, write_json
 
 log = logging.getLogger(__name__)
 
@@ -236,43 +233,13 @@ def run(cfg: dict, outdir) -> RVERunSummary:
                         for r in result.records],
         "wall_time_s": wall, "geometry_time_s": t_geo - t_wall, "setup_time_s": t_setup - t_geo,
         "solver_stats": dict(solver.stats),
-        "versions": _versions(),
+        "versions": versions(),
     }
-    from hcg_fe2.io.atomic import atomic_open
-
-    with atomic_open(outdir / "run.json", "w") as fh:
-        json.dump(info, fh, indent=2, default=_json_default)
+    write_json(outdir / "run.json", info)
     if cfg.get("output", {}).get("plot", True) and result.records:
         plot(outdir / "stress_strain.png", result, cfg.get("title", f"periodic RVE: {path.name}"))
     return RVERunSummary(outdir=outdir, increments=len(result.records), completed=result.completed,
                          reason=result.reason, peak_stress=peak, wall_time=wall)
-
-
-def _versions() -> dict:
-    import numba
-    import scipy
-
-    import hcg_fe2
-
-    out = {"hcg_fe2": hcg_fe2.__version__, "python": platform.python_version(), "numpy": np.__version__,
-           "scipy": scipy.__version__, "numba": numba.__version__}
-    try:
-        import petsc4py
-
-        out["petsc4py"] = petsc4py.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return out
-
-
-def _json_default(obj):
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
 
 
 def history_columns() -> list:
@@ -284,38 +251,19 @@ def history_columns() -> list:
 
 def write_history(path, result) -> None:
     """history.csv of a :class:`~hcg_fe2.rve.mixed.PathResult` (tensor components)."""
-    from hcg_fe2.io.atomic import atomic_open
-
-    with atomic_open(path, "w", newline="") as fh:
-        fh.write("# hcg_fe2 periodic RVE history; strains and stresses are tensor components (eps_23 = "
-                 "E_Mandel_23/sqrt(2)), MPa; dissipated energy per unit volume, MPa; status of each "
-                 "converged increment ('approximate': accepted at a stagnating residual, see run.json)\n")
-        w = csv.writer(fh)
-        w.writerow(history_columns())
-        for r in result.records:
-            w.writerow([r.increment, r.phase, f"{r.lam:.9g}"] + [f"{v:.12e}" for v in r.strain * _TENSOR]
-                       + [f"{v:.12e}" for v in r.stress * _TENSOR]
-                       + [r.rve_iterations, r.factorizations, r.substeps, r.path_cuts, int(r.approximate),
-                          r.held_facets, f"{r.skew_ratio:.3e}", f"{r.dissipated_energy:.9e}", f"{r.wall_time:.4f}",
-                          "approximate" if r.approximate else "converged"])
-        if not result.completed:
-            fh.write(f"# stopped: {result.reason}\n")
+    rows = [[r.increment, r.phase, f"{r.lam:.9g}"] + list(r.strain * _TENSOR) + list(r.stress * _TENSOR)
+            + [r.rve_iterations, r.factorizations, r.substeps, r.path_cuts, int(r.approximate),
+               r.held_facets, f"{r.skew_ratio:.3e}", f"{r.dissipated_energy:.9e}", f"{r.wall_time:.4f}",
+               "approximate" if r.approximate else "converged"] for r in result.records]
+    write_history_csv(path, "hcg_fe2 periodic RVE history; strains and stresses are tensor components (eps_23 = "
+                      "E_Mandel_23/sqrt(2)), MPa; dissipated energy per unit volume, MPa; status of each "
+                      "converged increment ('approximate': accepted at a stagnating residual, see run.json)",
+                      history_columns(), rows, None if result.completed else f"stopped: {result.reason}")
 
 
 def read_history(path) -> dict:
     """Read history.csv into {column: array} (numeric columns as float)."""
-    rows = [ln for ln in Path(path).read_text().splitlines() if not ln.startswith("#")]
-    reader = csv.reader(rows)
-    header = next(reader)
-    data = list(reader)
-    out = {}
-    for i, h in enumerate(header):
-        col = [row[i] for row in data]
-        try:
-            out[h] = np.array([float(v) for v in col])
-        except ValueError:
-            out[h] = np.array(col)
-    return out
+    return read_history_csv(path)
 
 
 def plot(path, result, title: str) -> None:
@@ -343,10 +291,7 @@ def plot(path, result, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -355,13 +300,9 @@ def plot(path, result, title: str) -> None:
 
 def main_rve(args) -> int:
     """Handler of ``hcg-fe2 rve CONFIG.toml --outdir DIR [--set key=value ...]``."""
-    from hcg_fe2.io.atomic import atomic_open
+    from hcg_fe2.io.results import prepare_run_folder
 
-    cfg = resolve_config(args.config, args.set)
-    outdir = Path(args.outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    with atomic_open(outdir / "config.resolved.json", "w") as fh:
-        json.dump(cfg, fh, indent=2)
+    outdir, cfg = prepare_run_folder(args, resolve_config, "rve")
     s = run(cfg, outdir)
     print(f"increments: {s.increments}{'' if s.completed else ' (stopped: ' + s.reason + ')'}\n"
           f"peak |stress|: {s.peak_stress:.4g} MPa\nwall time: {s.wall_time:.1f} s\n"
