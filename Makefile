@@ -8,3 +8,6 @@ test: setup
 	bash scripts/test.sh
 bench: setup
 	.venv/bin/python benchmarks/bench_geometry.py
+	.venv/bin/python benchmarks/bench_discrete.py
+	.venv/bin/python benchmarks/bench_rve.py
+	mpirun --allow-run-as-root --oversubscribe -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2.py

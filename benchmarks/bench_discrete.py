@@ -43,7 +43,12 @@ def memory_bandwidth(n_bytes: int = 400_000_000, repeats: int = 5) -> float:
     return 2 * n_bytes / best / 1e9
 
 
-def kernel_throughput(repeats: int = 100) -> dict:
+def kernel_throughput(strain_scale: float = 2e-4, repeats: int = 100) -> dict:
+    """Facet updates per second on one core for a random affine strain field of ``strain_scale``.
+
+    2e-4 is about three times the elastic limit σt/E0 of set A: nearly every facet is on a
+    fracture or friction boundary (the expensive branches); 1e-5 keeps every facet elastic.
+    """
     from hcg_fe2.geometry.workbench import import_workbench
     from hcg_fe2.ldpm.facet_law import FacetState, update_facets
     from hcg_fe2.ldpm.forces import scatter_internal_forces
@@ -56,8 +61,7 @@ def kernel_throughput(repeats: int = 100) -> dict:
     p = get_material("A").to_array()
     n = spec.n_nodes
     rng = np.random.default_rng(0)
-    # a compressive/tensile strain field of ~1e-4 with some damage: representative mixed state
-    grad = rng.normal(scale=2e-4, size=(3, 3))
+    grad = rng.normal(scale=strain_scale, size=(3, 3))
     u = spec.nodes @ grad.T
     theta = rng.normal(scale=1e-5, size=(n, 3))
     strain = np.zeros((f.n_facets, 3))
@@ -132,13 +136,16 @@ def main(argv=None):
         worker(args.steps)
         return
     bw = memory_bandwidth()
-    k = kernel_throughput()
+    k = kernel_throughput(2e-4)
+    k_el = kernel_throughput(1e-5)
     roofline = bw * 1e9 / BYTES_PER_FACET
     print(f"memory bandwidth (array copy, read + write): {bw:.1f} GB/s")
-    print(f"facet kernel (ε_V + strain + law + forces), {k['facets']} facets: best {k['best_s'] * 1e3:.2f} ms "
+    print(f"facet kernel (ε_V + strain + law + forces), {k['facets']} facets, damaging state (strains ~2e-4): best {k['best_s'] * 1e3:.2f} ms "
           f"→ {k['updates_per_s'] / 1e6:.1f} M facet updates/s/core (median {k['updates_per_s_median'] / 1e6:.1f} M/s)")
     print(f"bandwidth roofline at ≥ {BYTES_PER_FACET} B/facet: {roofline / 1e6:.1f} M updates/s → "
           f"{100 * k['updates_per_s'] / roofline:.0f} % of the roofline (target ≥ 40 M/s/core)")
+    print(f"same kernel with every facet elastic (strains ~1e-5): {k_el['updates_per_s'] / 1e6:.1f} M facet "
+          f"updates/s/core ({100 * k_el['updates_per_s'] / roofline:.0f} % of the roofline)")
     one = launch(1, args.steps)
     two = launch(2, args.steps)
     step_ms = one["wall_s"] / one["steps"] * 1e3
