@@ -216,15 +216,39 @@ def tet_volumetric_kinematics(tet_points, q, tets, volume0, grad, basis, eps_v, 
 
 
 @numba.njit(cache=True)
+def _cross_into(rx, ry, rz, vx, vy, vz, out, i):
+    """``out[i, :] = r × v`` (helper of :func:`assemble_rve`)."""
+    out[i, 0] = ry * vz - rz * vy
+    out[i, 1] = rz * vx - rx * vz
+    out[i, 2] = rx * vy - ry * vx
+
+
+@numba.njit(cache=True)
 def assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_local, node_a,
                  node_b, normal, tangent_m, tangent_l, lever_a, lever_b, length, weight,
                  projection, deps_dx, deps_de, block_offset, indptr, is_fixed, diag_pos,
-                 residual, k_data, k_fm, k_mf, k_mm, sigma_full, force_scale):
+                 fixed_entries, residual, k_data, k_fm, k_mf, k_mm, sigma_full, force_scale):
     """Residual, consistent tangent (CSC data), macro blocks and homogenized stress of the RVE.
 
     Facets are processed tet by tet (facet row 12 t + j belongs to tet t): each tet's
-    contributions are summed into a local 24 × 24 matrix (4 vertices × 6 DOFs) and scattered
-    once. Fixed DOFs get identity rows/columns and zero residual.
+    contributions are summed into local matrices (24 × 24 for K_ff, 24 × 6 for K_fM, 6 × 24
+    for K_Mf; 4 vertices × 6 DOFs) and scattered once. Fixed DOFs get identity rows/columns
+    and zero residual (their entries are overwritten after the scatter).
+
+    The facet operator is used in factored form. With F the (3, 3) frame (rows n, m, l), r_s
+    the lever arm of side s (a: sign −1, b: +1) and X_s the cross-product matrix
+    (X_s v = r_s × v), ``G_s = (sgn_s/ℓ) F [I | X_sᵀ]`` (translations, then rotations). Hence,
+    with ``M = Fᵀ D F`` (the facet tangent in global axes, MPa):
+
+    * residual of side s: ``A ℓ (sgn_s/ℓ) [t; r_s × t]`` with the traction ``t = Fᵀ σ``;
+    * K block (s, s'): ``A ℓ sgn_s sgn_s'/ℓ² [[M, M X_s'ᵀ], [X_s M, X_s M X_s'ᵀ]]``;
+    * K_fM rows of side s: ``A ℓ (sgn_s/ℓ) [Q; X_s Q]`` with ``Q = Fᵀ D P`` (3 × 6);
+    * K_Mf columns of side s: ``A ℓ (sgn_s/ℓ) [R | R X_sᵀ]`` with ``R = Pᵀ D F`` (6 × 3);
+    * K_MM: ``A ℓ Pᵀ D P``.
+
+    The ε_V coupling terms (v = ∂σ/∂ε_V) are outer products with the per-tet derivatives
+    ∂ε_V/∂x_k, ∂ε_V/∂E, which are the same for the 12 facets of a tet: the facet factors
+    ``A ℓ G_sᵀ v`` and ``A ℓ Pᵀ v`` are summed over the tet first and multiplied once.
 
     Args:
         want_k: assemble ``k_data`` (K_ff).
@@ -234,23 +258,26 @@ def assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_
         dstress_dvol: (F, 3) v = ∂σ/∂ε_V, MPa.
         tets: (T, 4) master ids.
         facet_local: (F, 2) local vertex (0..3) of node a and node b in the facet's tet.
-        node_a, node_b, normal, tangent_m, tangent_l, lever_a, lever_b, length: facet arrays.
+        node_a, node_b, normal, tangent_m, tangent_l, lever_a, lever_b, length: facet arrays
+            (lever arms and ℓ in mm).
         weight: (F,) A ℓ, mm³.
         projection: (F, 3, 6) P.
-        deps_dx: (T, 4, 3) ∂ε_V/∂x_k; deps_de: (T, 6) ∂ε_V/∂E.
-        block_offset: (T, 4, 4) int64 position of node block (tets[t, j]) within the CSC block
-            column of node tets[t, i]... see :class:`RVEOperators` (offset of row-node j in
-            column-node i).
+        deps_dx: (T, 4, 3) ∂ε_V/∂x_k, 1/mm; deps_de: (T, 6) ∂ε_V/∂E.
+        block_offset: (T, 4, 4) int64, ``block_offset[t, k, i]`` = offset of the block of row
+            node tets[t, i] within the CSC block column of node tets[t, k] (see
+            :class:`RVEOperators`).
         indptr: (6 N + 1,) CSC column pointers.
         is_fixed: (6 N,) bool.
         diag_pos: (6 N,) int64 position of the diagonal entry in the CSC data.
+        fixed_entries: int64 positions in the CSC data of the entries in a fixed row or column.
         residual: (6 N,) out, r = Σ A ℓ Gᵀ t, N (N·mm for rotations).
-        k_data: (nnz,) out, CSC data of K_ff (if want_k).
+        k_data: (nnz,) out, CSC data of K_ff (if want_k), N/mm (N, N·mm for rotations).
         k_fm: (6 N, 6) out; k_mf: (6, 6 N) out; k_mm: (6, 6) out (if want_macro).
         sigma_full: (3, 3) out, Σ A ℓ t ⊗ n (divide by V for σ), N·mm.
         force_scale: (6 N,) out, Σ A ℓ |G|ᵀ |t| (the magnitude of the balanced forces).
     """
     nt = tets.shape[0]
+    want_tangent = want_k or want_macro
     residual[:] = 0.0
     force_scale[:] = 0.0
     sigma_full[:, :] = 0.0
@@ -260,142 +287,239 @@ def assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_
         k_fm[:, :] = 0.0
         k_mf[:, :] = 0.0
         k_mm[:, :] = 0.0
-    ke = np.empty((24, 24))
-    g = np.empty((2, 3, 6))          # g[s, α, c] = row α of ℓ B_s / ℓ, times sign of side s
-    dg = np.empty((2, 3, 6))         # D g
-    dp = np.empty((3, 6))            # D P + v ⊗ ∂ε_V/∂E
+    # per-tet local matrices (local DOF 6 k + c of tet vertex k)
+    ke_t = np.empty((24, 24))        # K_ff, transposed: ke_t[column, row] (contiguous scatter)
+    fm_local = np.empty((24, 6))     # K_fM
+    mf_local = np.empty((6, 24))     # K_Mf
+    gv_tet = np.empty(24)            # Σ_f A ℓ G_fᵀ v_f (ε_V coupling of the tet's facets)
+    pv_tet = np.empty(6)             # Σ_f A ℓ P_fᵀ v_f
+    # per-facet scratch
+    frame = np.empty((3, 3))         # rows n, m, l
+    lever = np.empty((2, 3))         # r_a, r_b, mm
+    local = np.empty(2, dtype=np.int64)
+    node = np.empty(2, dtype=np.int64)
+    sign = np.array([-1.0, 1.0])     # side a, side b
+    arm_cross = np.empty((2, 3, 3))  # arm_cross[s, α] = r_s × e_α
+    ft_d = np.empty((3, 3))          # Fᵀ D
+    d_f = np.empty((3, 3))           # D F
+    m_glob = np.empty((3, 3))        # M = Fᵀ D F
+    m_rot = np.empty((2, 3, 3))      # M X_sᵀ (row i = r_s × M[i, :])
+    rot_m = np.empty((2, 3, 3))      # X_s M (column j = r_s × M[:, j]), stored transposed
+    rot_rot = np.empty((3, 3))       # X_s M X_s'ᵀ, stored transposed
+    q_fm = np.empty((3, 6))          # Q = Fᵀ D P
+    r_mf = np.empty((6, 3))          # R = Pᵀ D F
+    d_p = np.empty((3, 6))           # D P
     for t in range(nt):
         if want_k:
-            ke[:, :] = 0.0
+            ke_t[:, :] = 0.0
+        if want_macro:
+            fm_local[:, :] = 0.0
+            mf_local[:, :] = 0.0
+        has_v_tet = False
+        gv_tet[:] = 0.0
+        pv_tet[:] = 0.0
         for j in range(12):
             f = 12 * t + j
             w = weight[f]
-            ell = length[f]
-            inv = 1.0 / ell
+            inv = 1.0 / length[f]
+            wi = w * inv
             s0 = stress[f, 0]
             s1 = stress[f, 1]
             s2 = stress[f, 2]
-            # frame rows
-            for s in range(2):
-                sgn = -1.0 if s == 0 else 1.0
-                if s == 0:
-                    rx = lever_a[f, 0]
-                    ry = lever_a[f, 1]
-                    rz = lever_a[f, 2]
-                else:
-                    rx = lever_b[f, 0]
-                    ry = lever_b[f, 1]
-                    rz = lever_b[f, 2]
-                for al in range(3):
-                    if al == 0:
-                        ex = normal[f, 0]
-                        ey = normal[f, 1]
-                        ez = normal[f, 2]
-                    elif al == 1:
-                        ex = tangent_m[f, 0]
-                        ey = tangent_m[f, 1]
-                        ez = tangent_m[f, 2]
-                    else:
-                        ex = tangent_l[f, 0]
-                        ey = tangent_l[f, 1]
-                        ez = tangent_l[f, 2]
-                    c = sgn * inv
-                    g[s, al, 0] = c * ex
-                    g[s, al, 1] = c * ey
-                    g[s, al, 2] = c * ez
-                    g[s, al, 3] = c * (ry * ez - rz * ey)
-                    g[s, al, 4] = c * (rz * ex - rx * ez)
-                    g[s, al, 5] = c * (rx * ey - ry * ex)
-            # residual and force magnitude
-            for s in range(2):
-                node = node_a[f] if s == 0 else node_b[f]
-                for c in range(6):
-                    v0 = g[s, 0, c] * s0
-                    v1 = g[s, 1, c] * s1
-                    v2 = g[s, 2, c] * s2
-                    residual[6 * node + c] += w * (v0 + v1 + v2)
-                    force_scale[6 * node + c] += w * (abs(v0) + abs(v1) + abs(v2))
-            # stress Σ A ℓ t ⊗ n
             for i in range(3):
-                ti = s0 * normal[f, i] + s1 * tangent_m[f, i] + s2 * tangent_l[f, i]
-                for k in range(3):
-                    sigma_full[i, k] += w * ti * normal[f, k]
-            if not (want_k or want_macro):
+                frame[0, i] = normal[f, i]
+                frame[1, i] = tangent_m[f, i]
+                frame[2, i] = tangent_l[f, i]
+                lever[0, i] = lever_a[f, i]
+                lever[1, i] = lever_b[f, i]
+            local[0] = facet_local[f, 0]
+            local[1] = facet_local[f, 1]
+            node[0] = node_a[f]
+            node[1] = node_b[f]
+            # traction in global axes t = Fᵀ σ; stress Σ A ℓ t ⊗ n
+            tx = s0 * frame[0, 0] + s1 * frame[1, 0] + s2 * frame[2, 0]
+            ty = s0 * frame[0, 1] + s1 * frame[1, 1] + s2 * frame[2, 1]
+            tz = s0 * frame[0, 2] + s1 * frame[1, 2] + s2 * frame[2, 2]
+            for k in range(3):
+                wn = w * frame[0, k]
+                sigma_full[0, k] += tx * wn
+                sigma_full[1, k] += ty * wn
+                sigma_full[2, k] += tz * wn
+            # residual and force magnitude Σ A ℓ |G|ᵀ|σ| (translational part equal on both sides)
+            a0 = abs(s0)
+            a1 = abs(s1)
+            a2 = abs(s2)
+            for s in range(2):
+                rx = lever[s, 0]
+                ry = lever[s, 1]
+                rz = lever[s, 2]
+                for al in range(3):
+                    _cross_into(rx, ry, rz, frame[al, 0], frame[al, 1], frame[al, 2], arm_cross[s], al)
+                d = 6 * node[s]
+                c = sign[s] * wi
+                residual[d] += c * tx
+                residual[d + 1] += c * ty
+                residual[d + 2] += c * tz
+                residual[d + 3] += c * (ry * tz - rz * ty)
+                residual[d + 4] += c * (rz * tx - rx * tz)
+                residual[d + 5] += c * (rx * ty - ry * tx)
+                for i in range(3):
+                    force_scale[d + i] += wi * (a0 * abs(frame[0, i]) + a1 * abs(frame[1, i])
+                                                + a2 * abs(frame[2, i]))
+                    force_scale[d + 3 + i] += wi * (a0 * abs(arm_cross[s, 0, i]) + a1 * abs(arm_cross[s, 1, i])
+                                                    + a2 * abs(arm_cross[s, 2, i]))
+            if not want_tangent:
                 continue
             v_0 = dstress_dvol[f, 0]
             v_1 = dstress_dvol[f, 1]
             v_2 = dstress_dvol[f, 2]
             has_v = v_0 != 0.0 or v_1 != 0.0 or v_2 != 0.0
-            for s in range(2):
-                for al in range(3):
-                    for c in range(6):
-                        dg[s, al, c] = (tangent[f, al, 0] * g[s, 0, c] + tangent[f, al, 1] * g[s, 1, c]
-                                        + tangent[f, al, 2] * g[s, 2, c])
-            la = facet_local[f, 0]
-            lb = facet_local[f, 1]
-            if want_k:
+            has_d = False
+            for al in range(3):
+                for be in range(3):
+                    if tangent[f, al, be] != 0.0:
+                        has_d = True
+            if has_v:
+                # ε_V coupling: Σ A ℓ G_sᵀ v = A ℓ (sgn_s/ℓ) [u; r_s × u], u = Fᵀ v; Σ A ℓ Pᵀ v
+                has_v_tet = True
+                ux = v_0 * frame[0, 0] + v_1 * frame[1, 0] + v_2 * frame[2, 0]
+                uy = v_0 * frame[0, 1] + v_1 * frame[1, 1] + v_2 * frame[2, 1]
+                uz = v_0 * frame[0, 2] + v_1 * frame[1, 2] + v_2 * frame[2, 2]
                 for s in range(2):
-                    ls = la if s == 0 else lb
-                    for s2_ in range(2):
-                        ls2 = la if s2_ == 0 else lb
-                        for r in range(6):
-                            for c in range(6):
-                                ke[6 * ls + r, 6 * ls2 + c] += w * (
-                                    g[s, 0, r] * dg[s2_, 0, c] + g[s, 1, r] * dg[s2_, 1, c]
-                                    + g[s, 2, r] * dg[s2_, 2, c])
-                    if has_v:
-                        for r in range(6):
-                            gv = w * (g[s, 0, r] * v_0 + g[s, 1, r] * v_1 + g[s, 2, r] * v_2)
-                            for k in range(4):
-                                for i in range(3):
-                                    ke[6 * ls + r, 6 * k + i] += gv * deps_dx[t, k, i]
-            if want_macro:
-                for al in range(3):
-                    vv = v_0 if al == 0 else (v_1 if al == 1 else v_2)
-                    for c in range(6):
-                        dp[al, c] = (tangent[f, al, 0] * projection[f, 0, c]
-                                     + tangent[f, al, 1] * projection[f, 1, c]
-                                     + tangent[f, al, 2] * projection[f, 2, c]
-                                     + vv * deps_de[t, c])
-                for s in range(2):
-                    node = node_a[f] if s == 0 else node_b[f]
-                    for r in range(6):
-                        for c in range(6):
-                            k_fm[6 * node + r, c] += w * (g[s, 0, r] * dp[0, c] + g[s, 1, r] * dp[1, c]
-                                                         + g[s, 2, r] * dp[2, c])
-                    for i in range(6):
-                        for c in range(6):
-                            k_mf[i, 6 * node + c] += w * (projection[f, 0, i] * dg[s, 0, c]
-                                                         + projection[f, 1, i] * dg[s, 1, c]
-                                                         + projection[f, 2, i] * dg[s, 2, c])
-                if has_v:
-                    for i in range(6):
-                        pv = w * (projection[f, 0, i] * v_0 + projection[f, 1, i] * v_1
-                                  + projection[f, 2, i] * v_2)
-                        for k in range(4):
-                            node = tets[t, k]
-                            for c in range(3):
-                                k_mf[i, 6 * node + c] += pv * deps_dx[t, k, c]
+                    rx = lever[s, 0]
+                    ry = lever[s, 1]
+                    rz = lever[s, 2]
+                    b = 6 * local[s]
+                    c = sign[s] * wi
+                    gv_tet[b] += c * ux
+                    gv_tet[b + 1] += c * uy
+                    gv_tet[b + 2] += c * uz
+                    gv_tet[b + 3] += c * (ry * uz - rz * uy)
+                    gv_tet[b + 4] += c * (rz * ux - rx * uz)
+                    gv_tet[b + 5] += c * (rx * uy - ry * ux)
                 for i in range(6):
-                    for c in range(6):
-                        k_mm[i, c] += w * (projection[f, 0, i] * dp[0, c] + projection[f, 1, i] * dp[1, c]
-                                           + projection[f, 2, i] * dp[2, c])
+                    pv_tet[i] += w * (projection[f, 0, i] * v_0 + projection[f, 1, i] * v_1
+                                      + projection[f, 2, i] * v_2)
+            if not has_d:
+                continue                 # D = 0 (e.g. a fully open crack): no further terms
+            # Fᵀ D and D F
+            for i in range(3):
+                for be in range(3):
+                    ft_d[i, be] = (frame[0, i] * tangent[f, 0, be] + frame[1, i] * tangent[f, 1, be]
+                                   + frame[2, i] * tangent[f, 2, be])
+                    d_f[be, i] = (tangent[f, be, 0] * frame[0, i] + tangent[f, be, 1] * frame[1, i]
+                                  + tangent[f, be, 2] * frame[2, i])
+            if want_k:
+                for i in range(3):
+                    for k in range(3):
+                        m_glob[i, k] = ft_d[i, 0] * frame[0, k] + ft_d[i, 1] * frame[1, k] + ft_d[i, 2] * frame[2, k]
+                for s in range(2):
+                    rx = lever[s, 0]
+                    ry = lever[s, 1]
+                    rz = lever[s, 2]
+                    for i in range(3):
+                        _cross_into(rx, ry, rz, m_glob[i, 0], m_glob[i, 1], m_glob[i, 2], m_rot[s], i)
+                        _cross_into(rx, ry, rz, m_glob[0, i], m_glob[1, i], m_glob[2, i], rot_m[s], i)
+                for s in range(2):
+                    rx = lever[s, 0]
+                    ry = lever[s, 1]
+                    rz = lever[s, 2]
+                    bs = 6 * local[s]
+                    for s2 in range(2):
+                        bt = 6 * local[s2]
+                        c = sign[s] * sign[s2] * wi * inv
+                        # X_s (M X_s'ᵀ): column k = r_s × (M X_s'ᵀ)[:, k]
+                        for k in range(3):
+                            _cross_into(rx, ry, rz, m_rot[s2, 0, k], m_rot[s2, 1, k], m_rot[s2, 2, k],
+                                        rot_rot, k)
+                        for i in range(3):
+                            for k in range(3):
+                                ke_t[bt + k, bs + i] += c * m_glob[i, k]
+                                ke_t[bt + 3 + k, bs + i] += c * m_rot[s2, i, k]
+                                ke_t[bt + k, bs + 3 + i] += c * rot_m[s, k, i]
+                                ke_t[bt + 3 + k, bs + 3 + i] += c * rot_rot[k, i]
+            if want_macro:
+                for i in range(3):
+                    for cc in range(6):
+                        q_fm[i, cc] = (ft_d[i, 0] * projection[f, 0, cc] + ft_d[i, 1] * projection[f, 1, cc]
+                                       + ft_d[i, 2] * projection[f, 2, cc])
+                        d_p[i, cc] = (tangent[f, i, 0] * projection[f, 0, cc] + tangent[f, i, 1] * projection[f, 1, cc]
+                                      + tangent[f, i, 2] * projection[f, 2, cc])
+                for ii in range(6):
+                    for k in range(3):
+                        r_mf[ii, k] = (projection[f, 0, ii] * d_f[0, k] + projection[f, 1, ii] * d_f[1, k]
+                                       + projection[f, 2, ii] * d_f[2, k])
+                    for cc in range(6):
+                        k_mm[ii, cc] += w * (projection[f, 0, ii] * d_p[0, cc] + projection[f, 1, ii] * d_p[1, cc]
+                                             + projection[f, 2, ii] * d_p[2, cc])
+                for s in range(2):
+                    rx = lever[s, 0]
+                    ry = lever[s, 1]
+                    rz = lever[s, 2]
+                    b = 6 * local[s]
+                    c = sign[s] * wi
+                    for cc in range(6):
+                        qx = q_fm[0, cc]
+                        qy = q_fm[1, cc]
+                        qz = q_fm[2, cc]
+                        fm_local[b, cc] += c * qx
+                        fm_local[b + 1, cc] += c * qy
+                        fm_local[b + 2, cc] += c * qz
+                        fm_local[b + 3, cc] += c * (ry * qz - rz * qy)
+                        fm_local[b + 4, cc] += c * (rz * qx - rx * qz)
+                        fm_local[b + 5, cc] += c * (rx * qy - ry * qx)
+                    for ii in range(6):
+                        px = r_mf[ii, 0]
+                        py = r_mf[ii, 1]
+                        pz = r_mf[ii, 2]
+                        mf_local[ii, b] += c * px
+                        mf_local[ii, b + 1] += c * py
+                        mf_local[ii, b + 2] += c * pz
+                        mf_local[ii, b + 3] += c * (ry * pz - rz * py)
+                        mf_local[ii, b + 4] += c * (rz * px - rx * pz)
+                        mf_local[ii, b + 5] += c * (rx * py - ry * px)
+        if not want_tangent:
+            continue
+        if has_v_tet:
+            # ε_V coupling of the tet: (Σ A ℓ Gᵀ v) ⊗ ∂ε_V/∂x, ⊗ ∂ε_V/∂E; (Σ A ℓ Pᵀ v) ⊗ ...
+            if want_k:
+                for r in range(24):
+                    gr = gv_tet[r]
+                    if gr == 0.0:
+                        continue
+                    for k in range(4):
+                        for i in range(3):
+                            ke_t[6 * k + i, r] += gr * deps_dx[t, k, i]
+            if want_macro:
+                for r in range(24):
+                    for cc in range(6):
+                        fm_local[r, cc] += gv_tet[r] * deps_de[t, cc]
+                for ii in range(6):
+                    for k in range(4):
+                        for i in range(3):
+                            mf_local[ii, 6 * k + i] += pv_tet[ii] * deps_dx[t, k, i]
+                    for cc in range(6):
+                        k_mm[ii, cc] += pv_tet[ii] * deps_de[t, cc]
+        if want_macro:
+            for k in range(4):
+                d = 6 * tets[t, k]
+                for r in range(6):
+                    for cc in range(6):
+                        k_fm[d + r, cc] += fm_local[6 * k + r, cc]
+                        k_mf[cc, d + r] += mf_local[cc, 6 * k + r]
         if want_k:
             # scatter K[6 n_i + r, 6 n_k + c] to the CSC entry (row 6 n_i + r, column 6 n_k + c)
-            for i in range(4):
-                ni = tets[t, i]
-                for k in range(4):
-                    nk = tets[t, k]
-                    boff = block_offset[t, k, i]       # row block ni within column block nk
+            for k in range(4):
+                nk = tets[t, k]
+                for i in range(4):
+                    boff = block_offset[t, k, i]       # row block tets[t, i] within column block nk
                     for c in range(6):
-                        col = 6 * nk + c
-                        if is_fixed[col]:
-                            continue
-                        base = indptr[col] + 6 * boff
+                        base = indptr[6 * nk + c] + 6 * boff
                         for r in range(6):
-                            if is_fixed[6 * ni + r]:
-                                continue
-                            k_data[base + r] += ke[6 * i + r, 6 * k + c]
+                            k_data[base + r] += ke_t[6 * k + c, 6 * i + r]
+    if want_k:
+        for p in range(fixed_entries.shape[0]):
+            k_data[fixed_entries[p]] = 0.0
     for d in range(is_fixed.shape[0]):
         if is_fixed[d]:
             residual[d] = 0.0
@@ -475,9 +599,11 @@ class RVEOperators:
         node_a, node_b, facet_tet, facet_local (F, 2), normal, tangent_m, tangent_l, lever_a,
         lever_b, length, area, weight (= A ℓ), projection (F, 3, 6).
         indptr, indices: CSC pattern of K_ff (6 × 6 node blocks, sorted, symmetric).
+        csr_order: (nnz,) the CSR data of K_ff (same indptr, indices) are ``k_data[csr_order]``.
         block_offset: (T, 4, 4) offset of the block of node tets[t, j] within block column
             tets[t, i] (``block_offset[t, i, j]``).
-        is_fixed (6 N,) bool, fixed_dofs (3,), diag_pos (6 N,).
+        is_fixed (6 N,) bool, fixed_dofs (3,), diag_pos (6 N,), fixed_entries (positions in the CSC
+            data of the entries in a fixed row or column).
     """
 
     def __init__(self, rve, fixed_node: int = 0):
@@ -526,6 +652,9 @@ class RVEOperators:
         self.is_fixed = np.zeros(self.n_dofs, dtype=np.bool_)
         self.fixed_dofs = 6 * self.fixed_node + np.arange(3)
         self.is_fixed[self.fixed_dofs] = True
+        entry_col = np.repeat(np.arange(self.n_dofs), np.diff(self.indptr))
+        self.fixed_entries = np.ascontiguousarray(
+            np.nonzero(self.is_fixed[entry_col] | self.is_fixed[self.indices])[0], dtype=np.int64)
         self._elastic: dict = {}
 
     # ------------------------------------------------------------------ pattern
@@ -561,12 +690,22 @@ class RVEOperators:
         dblk = offset[np.searchsorted(key, diag_key)]
         dofs = np.arange(6 * n)
         self.diag_pos = np.ascontiguousarray(indptr[dofs] + 6 * dblk[dofs // 6] + dofs % 6)
+        # the pattern is symmetric, so (indptr, indices) is also the CSR pattern of K_ff; its CSR
+        # data are the CSC data gathered in row-major order: csr_data = k_data[csr_order]
+        label = sp.csc_matrix((np.arange(1, self.nnz + 1, dtype=np.float64), indices, indptr),
+                              shape=(6 * n, 6 * n))
+        transposed = label.T.tocsc()
+        transposed.sort_indices()
+        if not (np.array_equal(transposed.indptr, indptr) and np.array_equal(transposed.indices, indices)):
+            raise InputError("internal error: the K_ff pattern is not symmetric")
+        self.csr_order = np.ascontiguousarray(transposed.data.astype(np.int64) - 1)
 
     def csc(self, k_data) -> sp.csc_matrix:
         """The K_ff matrix with the given CSC data (shares the pattern arrays)."""
         m = sp.csc_matrix((k_data, self.indices, self.indptr), shape=(self.n_dofs, self.n_dofs))
         m.has_sorted_indices = True
         m.structurally_symmetric = True     # lets MumpsLU skip the CSR conversion
+        m.csr_order = self.csr_order        # CSR data = data[csr_order] (same index arrays)
         return m
 
     # ------------------------------------------------------------------ workspace
@@ -593,7 +732,7 @@ class RVEOperators:
                      self.node_a, self.node_b, self.normal, self.tangent_m, self.tangent_l,
                      self.lever_a, self.lever_b, self.length, self.weight, self.projection,
                      ws.deps_dx, ws.deps_de, self.block_offset, self.indptr, self.is_fixed,
-                     self.diag_pos, ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm,
+                     self.diag_pos, self.fixed_entries, ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm,
                      ws.sigma_full, ws.force_scale)
 
     # ------------------------------------------------------------------ elastic operators

@@ -372,9 +372,18 @@ def _have_mumps() -> bool:
 class MumpsLU:
     """Sparse LU with MUMPS through petsc4py (sequential), same interface as ``SparseLU``.
 
-    A CSC matrix with a *structurally symmetric* pattern (every RVE matrix) is handed over
-    without conversion: its CSC arrays are the CSR arrays of its transpose, which is factorized
-    and solved with ``solveTranspose``.
+    Hand-over without conversion where possible:
+
+    * a matrix from ``RVEOperators.csc`` (symmetric pattern, attribute ``csr_order``): its CSC
+      index arrays are also its CSR index arrays, and its CSR data are ``data[csr_order]`` (one
+      gather);
+    * another CSC matrix flagged ``structurally_symmetric``: its CSC arrays are the CSR arrays
+      of its transpose, which is factorized and solved with ``solveTranspose``;
+    * anything else is converted to CSR.
+
+    Several right-hand sides (n, k > 1) of a non-transposed factorization are solved in one
+    MUMPS call (``MatMatSolve``, the factors are read once: ≈ 4× faster than k single solves
+    for the 6 columns of K_fM on a ~200-particle RVE).
     """
 
     def __init__(self, matrix):
@@ -382,13 +391,19 @@ class MumpsLU:
 
         if not _have_mumps():
             raise InputError("backend = 'mumps' needs petsc4py with MUMPS")
-        self._transposed = sp.isspmatrix_csc(matrix) and bool(getattr(matrix, "structurally_symmetric", False))
-        a = matrix if self._transposed else matrix.tocsr()
-        if not self._transposed:
-            a.sort_indices()
-        self.shape = a.shape
-        self._mat = PETSc.Mat().createAIJ(size=a.shape, csr=(a.indptr.astype(PETSc.IntType),
-                                                              a.indices.astype(PETSc.IntType), a.data),
+        order = getattr(matrix, "csr_order", None) if sp.isspmatrix_csc(matrix) else None
+        self._transposed = (order is None and sp.isspmatrix_csc(matrix)
+                            and bool(getattr(matrix, "structurally_symmetric", False)))
+        if order is not None:
+            indptr, indices, data = matrix.indptr, matrix.indices, matrix.data[order]
+        else:
+            a = matrix if self._transposed else matrix.tocsr()
+            if not self._transposed:
+                a.sort_indices()
+            indptr, indices, data = a.indptr, a.indices, a.data
+        self.shape = matrix.shape
+        self._mat = PETSc.Mat().createAIJ(size=self.shape, csr=(indptr.astype(PETSc.IntType),
+                                                                indices.astype(PETSc.IntType), data),
                                           comm=PETSc.COMM_SELF)
         self._mat.assemble()
         ksp = PETSc.KSP().create(PETSc.COMM_SELF)
@@ -399,15 +414,16 @@ class MumpsLU:
         pc.setFactorSolverType("mumps")
         ksp.setUp()                         # symbolic + numeric factorization
         self._ksp = ksp
+        self._factor = pc.getFactorMatrix()
         self._b, self._x = self._mat.createVecLeft(), self._mat.createVecRight()
         try:
-            self.nnz_factors = int(pc.getFactorMatrix().getMumpsInfog(29))
+            self.nnz_factors = int(self._factor.getMumpsInfog(29))
         except Exception:  # pragma: no cover - older petsc4py
             self.nnz_factors = -1
 
     def __del__(self):
         # petsc4py does not free the MUMPS factors when the Python objects die: destroy explicitly
-        for name in ("_ksp", "_mat", "_b", "_x"):
+        for name in ("_factor", "_ksp", "_mat", "_b", "_x"):
             obj = getattr(self, name, None)
             if obj is not None:
                 try:
@@ -418,6 +434,8 @@ class MumpsLU:
     def solve(self, rhs) -> np.ndarray:
         r = np.asarray(rhs, dtype=np.float64)
         cols = r.reshape(self.shape[0], -1)
+        if cols.shape[1] > 1 and not self._transposed:
+            return self._solve_many(cols).reshape(r.shape)
         out = np.empty_like(cols)
         for j in range(cols.shape[1]):
             self._b.setArray(np.ascontiguousarray(cols[:, j]))
@@ -427,6 +445,22 @@ class MumpsLU:
                 self._ksp.solve(self._b, self._x)
             out[:, j] = self._x.getArray()
         return out.reshape(r.shape)
+
+    def _solve_many(self, cols) -> np.ndarray:
+        """(n, k) solutions of A X = B for the (n, k) right-hand sides B (one MatMatSolve)."""
+        from petsc4py import PETSc
+
+        b = PETSc.Mat().createDense(cols.shape, array=np.asfortranarray(cols), comm=PETSc.COMM_SELF)
+        x = PETSc.Mat().createDense(cols.shape, comm=PETSc.COMM_SELF)
+        x.setUp()
+        b.assemble()
+        x.assemble()
+        try:
+            self._factor.matSolve(b, x)
+            return np.array(x.getDenseArray(), dtype=np.float64, order="C")
+        finally:
+            b.destroy()
+            x.destroy()
 
 
 class PeriodicRVESolver:
@@ -473,6 +507,7 @@ class PeriodicRVESolver:
                                   modes=el.modes.copy(), factorization=None, elastic=True, k_mf=el.k_mf.copy())
         self._buffers = (FacetState.zeros(nf), FacetState.zeros(nf))
         self._toggles = self._branch = self._hold = None
+        self._macro_assembled = False        # the last _evaluate assembled the macro blocks
         self._trial: RVEState | None = None
         self.stats = {"updates": 0, "iterations": 0, "factorizations": 0}
 
@@ -611,6 +646,7 @@ class PeriodicRVESolver:
         update_rve_facets(self.params, ws.strain, ws.eps_v, ops.length, ops.area, start, out,
                           ws.tangent if t else None, ws.dstress_dvol if t else None, self._hold)
         ops.assemble(out.stress, ws.tangent, ws.dstress_dvol, ws, want_k, want_macro)
+        self._macro_assembled = want_macro       # ws holds K_fM, K_Mf, K_MM of this state
         if track and self._toggles is not None:
             branch = ws.strain[:, 0] > 0.0
             if self._branch is not None:
@@ -844,7 +880,8 @@ class PeriodicRVESolver:
         (the last evaluation). If it has no facet tangents yet, the facet law is re-run from the
         sub-increment start (bitwise the same trial state) with tangents. An all-elastic state
         reuses C_el and the elastic modes; otherwise K_ff and the macro blocks are assembled
-        and K_ff is factorized, unless the last Newton factorization is of the same matrix.
+        (unless the last evaluation, a Newton one under stress control, has assembled them) and
+        K_ff is factorized, unless the last Newton factorization is of the same matrix.
         """
         opt, ops, ws = self.options, self.ops, self.ws
         q = result.q
@@ -865,7 +902,9 @@ class PeriodicRVESolver:
             el = self.elastic_ops
             return RVEState(**common, tangent=el.tangent.copy(), modes=el.modes.copy(), factorization=None,
                             elastic=True, k_mf=el.k_mf.copy())
-        ops.assemble(facets.stress, ws.tangent, ws.dstress_dvol, ws, not result.have_k, True)
+        if not (result.have_k and self._macro_assembled):
+            # (a converged Newton solve under stress control has assembled everything already)
+            ops.assemble(facets.stress, ws.tangent, ws.dstress_dvol, ws, not result.have_k, True)
         lu = None
         if result.have_k and result.lu is not None and result.lu_data is not None:
             scale = float(np.max(np.abs(ws.k_data)))
