@@ -32,6 +32,8 @@ def main(argv=None):
     p.add_argument("--case", choices=["free_vibration", "uniaxial_strain", "all"], default="all")
     p.add_argument("--outdir", default="results/validation")
     p.add_argument("--mass-scaling", type=float, default=100.0, help="uniaxial strain only (>= 1)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="free vibration only: run length in s (config: 0.02 = 0.01 s ramp + 0.01 s free)")
     p.add_argument("--report-only", action="store_true", help="re-evaluate finished runs in --outdir")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -39,6 +41,10 @@ def main(argv=None):
     cases = ["free_vibration", "uniaxial_strain"] if args.case == "all" else [args.case]
     for case in cases:
         overrides = [f"solver.mass_scaling={args.mass_scaling}"] if case == "uniaxial_strain" else []
+        if case == "free_vibration" and args.duration is not None:
+            if not args.duration > 0.0101:
+                raise SystemExit(f"--duration = {args.duration} s must exceed the 0.01 s ramp + 4e-5 s release")
+            overrides.append(f"solver.duration={args.duration}")
         if args.report_only:
             r = evaluate_case(case, Path(args.outdir) / case) if comm.rank == 0 else None
         else:

@@ -11,7 +11,6 @@ import argparse
 import json
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 from hcg_fe2 import __version__
@@ -19,21 +18,9 @@ from hcg_fe2.errors import InputError
 
 
 def _load_mix(value: str):
-    from hcg_fe2.geometry.mix import MixDesign, get_mix
+    from hcg_fe2.geometry.mix import mix_from_config
 
-    if value.endswith(".toml"):
-        path = Path(value)
-        if not path.is_file():
-            raise InputError(f"mix file {value!r} does not exist")
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-        data = data.get("mix", data)
-        if "preset" in data:
-            base = get_mix(data.pop("preset")).to_dict()
-            base.update(data)
-            data = base
-        return MixDesign.from_dict(data)
-    return get_mix(value)
+    return mix_from_config(value)
 
 
 def _print_summary(spec, wall: float, out: Path | None) -> None:

@@ -79,6 +79,13 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
         from hcg_fe2.geometry.workbench import workbench_files
 
         workbench_files(spec["workbench"])  # raises on a missing file
+    if "generate" in spec:
+        from hcg_fe2.geometry.mix import mix_from_config
+        from hcg_fe2.geometry.shapes import make_shape
+
+        g = spec["generate"]
+        mix_from_config(g.get("mix", "benchmark"))
+        make_shape(g.get("shape", "prism"), g.get("size"))
     _material(cfg)  # validates preset and fields
     solver = cfg["solver"]
     if "duration" not in solver:
@@ -119,14 +126,9 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 
 def _material(cfg):
-    from hcg_fe2.ldpm.material import FacetMaterial, get_material
+    from hcg_fe2.ldpm.material import material_from_config
 
-    m = dict(cfg["material"])
-    preset = m.pop("preset", None)
-    base = get_material(preset) if preset is not None else None
-    if base is None:
-        return FacetMaterial.from_dict(m)
-    return base.replace(**m) if m else base
+    return material_from_config(cfg["material"])
 
 
 def _load_specimen(cfg, comm):
@@ -143,12 +145,12 @@ def _load_specimen(cfg, comm):
 
         kw = {"density": float(spec["density"])} if "density" in spec else {}
         return import_workbench(spec["workbench"], d0=spec.get("d0"), **kw)
-    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.geometry.mix import mix_from_config
     from hcg_fe2.geometry.shapes import make_shape
     from hcg_fe2.geometry.specimen import generate_specimen
 
     g = spec["generate"]
-    return generate_specimen(get_mix(g.get("mix", "benchmark")), make_shape(g.get("shape", "prism"), g.get("size")),
+    return generate_specimen(mix_from_config(g.get("mix", "benchmark")), make_shape(g.get("shape", "prism"), g.get("size")),
                              int(g.get("seed", 0)), surface_spacing=g.get("surface_spacing"))
 
 

@@ -76,23 +76,17 @@ class FE2Summary:
 # ----------------------------------------------------------------------------------------------
 
 def _facet_material(rve_cfg: dict):
-    from hcg_fe2.ldpm.material import get_material
+    from hcg_fe2.ldpm.material import material_from_config
 
-    facet = dict(rve_cfg.get("facet", {}))
-    preset = facet.pop("preset", "A")
-    base = get_material(preset)
-    try:
-        return base.replace(**facet) if facet else base
-    except TypeError as err:
-        raise InputError(f"material.rve.facet: {err}") from None
+    return material_from_config(rve_cfg.get("facet", {}), default_preset="A")
 
 
 def _rve_spec(mcfg: dict):
     from hcg_fe2.fe2.materials import RVESpec
-    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.geometry.mix import mix_from_config
 
     r = dict(mcfg.get("rve", {}))
-    return RVESpec(mix=get_mix(r.get("mix", "benchmark")), material=_facet_material(r),
+    return RVESpec(mix=mix_from_config(r.get("mix", "benchmark")), material=_facet_material(r),
                    box_length=float(r.get("box_length", 50.0)), seed=r.get("seed", 0),
                    realizations=r.get("realizations", 1), solver=dict(r.get("solver", {})))
 

@@ -17,7 +17,7 @@ Volume fractions per unit volume of concrete (§1.2)::
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, asdict, dataclass, fields
+from dataclasses import MISSING, asdict, dataclass, fields, replace
 
 import numpy as np
 
@@ -146,6 +146,20 @@ class MixDesign:
         """Expected number of Fuller particles with total volume ``target_volume`` (mm³), §1.3."""
         return 6.0 * float(target_volume) / (math.pi * _mean_cubed_diameter(self))
 
+    # --- coarse graining (coarse_graining.md §1) ------------------------------------------------
+    def coarsened(self, factor: float) -> "MixDesign":
+        """The coarse-grained mix: d0 and da multiplied by the coarsening factor n (≥ 1).
+
+        Everything else (cement, w/c, air, Fuller exponent, densities) is unchanged, so v_a and
+        v_a0 stay the same and the particle count drops by about n³. The CG facet parameters
+        are a separate matter (identified by calibration, ``hcg_fe2.cg``).
+        """
+        n = require_range("coarse_graining_factor (n)", factor, 1.0, 20.0)
+        if n == 1.0:
+            return self
+        return replace(self, name=f"{self.name}-CG{n:g}", min_aggregate_diameter=n * self.min_aggregate_diameter,
+                       max_aggregate_diameter=n * self.max_aggregate_diameter)
+
     # --- serialisation -------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """Plain dict of all fields (JSON/YAML-serialisable)."""
@@ -191,6 +205,37 @@ def get_mix(name: str) -> MixDesign:
             if key.lower() == name.lower():
                 return mix
     raise InputError(f"mix preset = {name!r} is unknown; allowed: {', '.join(MIX_PRESETS)}")
+
+
+def mix_from_config(value) -> MixDesign:
+    """A mix from a configuration entry: a preset name, a ``.toml`` file, or a table.
+
+    A table (or the file's ``[mix]`` table, or the whole file) holds :class:`MixDesign` fields,
+    optionally on top of ``preset = "NAME"``, and optionally ``coarse_graining_factor = n``
+    (d0 and da multiplied by n, see :meth:`MixDesign.coarsened`).
+    """
+    if isinstance(value, str) and value.endswith(".toml"):
+        import tomllib
+        from pathlib import Path
+
+        path = Path(value)
+        if not path.is_file():
+            raise InputError(f"mix file {value!r} does not exist")
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+        value = data.get("mix", data)
+    if isinstance(value, str):
+        return get_mix(value)
+    if not isinstance(value, dict):
+        raise InputError(f"mix must be a preset name ({', '.join(MIX_PRESETS)}), a .toml file or a table, got {value!r}")
+    data = dict(value)
+    factor = data.pop("coarse_graining_factor", 1.0)
+    preset = data.pop("preset", None)
+    if preset is not None:
+        base = get_mix(preset).to_dict()
+        base.update(data)
+        data = base
+    return MixDesign.from_dict(data).coarsened(factor)
 
 
 # --- Fuller sampling (ldpm.md §1.3) --------------------------------------------------------------

@@ -392,3 +392,24 @@ def get_material(name: str) -> FacetMaterial:
                 return mat
     raise InputError(f"material preset {name!r} is unknown; allowed: "
                      f"{', '.join(MATERIAL_PRESETS)}")
+
+
+def material_from_config(table, default_preset: str | None = None) -> FacetMaterial:
+    """A facet material from a configuration table (TOML ``[material]`` and the like).
+
+    Args:
+        table: a preset name, or a dict with an optional ``preset`` and any
+            :class:`FacetMaterial` fields (mm, N, MPa, t) overriding it; without a preset (and
+            without ``default_preset``) every required field must be given.
+        default_preset: preset used when the table names none (None: no default).
+    """
+    if isinstance(table, str):
+        return get_material(table)
+    if not isinstance(table, dict):
+        raise InputError(f"material must be a preset name or a table of FacetMaterial fields, got {table!r}")
+    values = dict(table)
+    preset = values.pop("preset", default_preset)
+    if preset is None:
+        return FacetMaterial.from_dict(values)
+    base = get_material(preset)
+    return base.replace(**values) if values else base

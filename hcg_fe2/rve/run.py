@@ -99,29 +99,15 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 
 def _mix(cfg):
-    from hcg_fe2.geometry.mix import MixDesign, get_mix
+    from hcg_fe2.geometry.mix import mix_from_config
 
-    m = cfg["rve"].get("mix", "benchmark")
-    if isinstance(m, dict):
-        m = dict(m)
-        preset = m.pop("preset", None)
-        if preset is not None:
-            base = get_mix(preset).to_dict()
-            base.update(m)
-            m = base
-        return MixDesign.from_dict(m)
-    return get_mix(m)
+    return mix_from_config(cfg["rve"].get("mix", "benchmark"))
 
 
 def _material(cfg):
-    from hcg_fe2.ldpm.material import FacetMaterial, get_material
+    from hcg_fe2.ldpm.material import material_from_config
 
-    m = dict(cfg["material"])
-    preset = m.pop("preset", None)
-    if preset is None:
-        return FacetMaterial.from_dict(m)
-    base = get_material(preset)
-    return base.replace(**m) if m else base
+    return material_from_config(cfg["material"])
 
 
 def _options(cfg):
