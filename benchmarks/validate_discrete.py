@@ -33,7 +33,7 @@ def main(argv=None):
     p.add_argument("--outdir", default="results/validation")
     p.add_argument("--mass-scaling", type=float, default=100.0, help="uniaxial strain only (>= 1)")
     p.add_argument("--duration", type=float, default=None,
-                   help="free vibration only: run length in s (config: 0.02 = 0.01 s ramp + 0.01 s free)")
+                   help="free vibration only: run length in s (config: 0.1 = 0.01 s ramp + 0.09 s free)")
     p.add_argument("--report-only", action="store_true", help="re-evaluate finished runs in --outdir")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
