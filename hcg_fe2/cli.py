@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""The ``hcg-fe2`` command line: generate, import-workbench, info, export-vtk, run, rve, fe2.
+"""The ``hcg-fe2`` command line: generate, import-workbench, info, export-vtk, run, rve, fe2, cg-calibrate.
 
 Owns argument parsing and the printed summaries; the work is done by library functions.
 Every subcommand validates its input before any work and exits with status 2 and a one-line
@@ -181,11 +181,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (testing)")
     r.set_defaults(func=_cmd_run)
 
+    from hcg_fe2.cg.run import add_cli as _add_cg
     from hcg_fe2.fe2.run import add_subparser as _add_fe2
     from hcg_fe2.rve.run import add_cli as _add_rve
 
     _add_rve(sub)
     _add_fe2(sub)
+    _add_cg(sub)
 
     i = sub.add_parser("info", help="print the summary of a specimen HDF5 file")
     i.add_argument("file")
@@ -204,7 +206,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     comm = None
-    long_run = args.command in ("run", "rve", "fe2")
+    long_run = args.command in ("run", "rve", "fe2", "cg-calibrate")
     if long_run:
         from mpi4py import MPI
 

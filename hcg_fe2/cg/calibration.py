@@ -1,0 +1,426 @@
+# SPDX-License-Identifier: MIT
+"""HCG calibration: identify coarse-grained facet parameters from fine-scale RVE responses.
+
+Implements coarse_graining.md §2–§5 on the periodic RVE of ``hcg_fe2.rve``:
+
+* a **loading history** (:class:`History`) is a mixed-control path of the RVE — uniaxial
+  tension (k = 1) or unconfined compression (k = 2) — discretized in N_s increments;
+* the **fine-scale (FS) targets** are the responses of N_FS FS realizations (seeded particle
+  placements) averaged increment by increment; they are computed once
+  (:func:`compute_targets`) and can be stored and reused (:meth:`Targets.save`, HDF5);
+* the **CG response** for a parameter vector p_CG is the average over N_CG CG realizations
+  with the same seeds at every evaluation (common random numbers);
+* the **objective** Φ = Σ_k w_k Σ_j ‖σ̄_CG,k(t_j) − σ̄_FS,k(t_j)‖² / S_k² (stresses only,
+  w_σ = 1, S_k = the peak |σ| of the FS target of history k) is minimized with
+  ``scipy.optimize.least_squares`` (bounded trust-region reflective) over the chosen facet
+  parameters — by default p_CG = (σt, σs/σt, ℓt), the setting of the paper for reinforced
+  concrete; elastic parameters are never re-identified;
+* a history that stops (no equilibrium past a softening peak) is compared over the
+  increments both the target and the CG response reached (§5).
+
+Size rules (§4) are checked before any work: the CG RVE has the FS RVE's size L, and
+5·n·da ≤ L (elastic/hardening response independent of the placement).
+
+Units: mm, MPa. Stresses are Mandel components (11, 22, 33, 23, 13, 12).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hcg_fe2.errors import InputError, require_positive
+
+log = logging.getLogger(__name__)
+
+__all__ = ["History", "RVEResponse", "Targets", "CalibrationSetup", "CalibrationResult", "rve_response",
+           "average_responses", "compute_targets", "calibrate", "check_size_rules", "DEFAULT_PARAMETERS"]
+
+#: Facet parameters identified by default (coarse_graining.md §3, reinforced-concrete setting).
+DEFAULT_PARAMETERS = ("tensile_strength", "shear_tensile_strength_ratio", "tensile_characteristic_length")
+#: Loading histories the calibration knows (name → builder in ``hcg_fe2.rve.mixed``).
+HISTORY_TYPES = ("uniaxial_tension", "unconfined_compression")
+
+
+@dataclass(frozen=True)
+class History:
+    """One loading history k of the RVE.
+
+    Attributes:
+        type: ``"uniaxial_tension"`` or ``"unconfined_compression"``.
+        max_strain: magnitude of the controlled strain at the end of the path (–).
+        increments: N_s, equal increments of the controlled strain.
+        weight: w_k (normalized over the histories by the calibration).
+        stop_after_peak: stop the path once |σ| falls below this fraction of its peak (None:
+            follow the whole path).
+    """
+
+    type: str
+    max_strain: float
+    increments: int
+    weight: float = 1.0
+    stop_after_peak: float | None = 0.3
+
+    def __post_init__(self):
+        if self.type not in HISTORY_TYPES:
+            raise InputError(f"history type = {self.type!r} is unknown; allowed: {', '.join(HISTORY_TYPES)}")
+        require_positive("history max_strain", self.max_strain)
+        if isinstance(self.increments, bool) or not isinstance(self.increments, int) or self.increments < 1:
+            raise InputError(f"history increments = {self.increments!r} must be an integer >= 1")
+        require_positive("history weight", self.weight)
+        if self.stop_after_peak is not None and not 0.0 < self.stop_after_peak < 1.0:
+            raise InputError(f"history stop_after_peak = {self.stop_after_peak!r} must lie in (0, 1) or be None")
+
+    def path(self):
+        from hcg_fe2.rve import mixed
+
+        builder = getattr(mixed, self.type)
+        return builder(self.max_strain, self.increments)
+
+
+@dataclass
+class RVEResponse:
+    """Response of one RVE (or an average) along a history, at the grid points λ_j = j/N_s.
+
+    Attributes:
+        strain: (n, 6) Mandel macro strain at the converged grid points j = 1..n (n ≤ N_s).
+        stress: (n, 6) Mandel stress, MPa.
+        completed: the whole path was followed.
+        reason: why it stopped (empty if completed).
+        wall_time: s.
+    """
+
+    strain: np.ndarray
+    stress: np.ndarray
+    completed: bool
+    reason: str = ""
+    wall_time: float = 0.0
+
+    @property
+    def n(self) -> int:
+        return int(self.stress.shape[0])
+
+
+def rve_response(mix, material, box_length: float, seed: int, history: History,
+                 solver_options: dict | None = None, operators=None) -> RVEResponse:
+    """Run one periodic RVE (geometry from ``mix``, ``box_length``, ``seed``) along ``history``.
+
+    ``operators`` may pass a prebuilt ``RVEOperators`` of that geometry (reused across
+    parameter evaluations: the geometry does not depend on the facet parameters).
+    """
+    from hcg_fe2.rve.mixed import run_path
+    from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
+
+    t0 = time.perf_counter()
+    ops = operators if operators is not None else _operators(mix, box_length, seed)
+    solver = PeriodicRVESolver(ops, material, SolverOptions.from_dict(dict(solver_options or {})))
+    result = run_path(solver, history.path(), stop_after_peak=history.stop_after_peak)
+    n_s = history.increments
+    strains, stresses = [], []
+    for r in result.records:                       # keep the grid points (bisections add others)
+        j = r.lam * n_s
+        if abs(j - round(j)) < 1e-9 and round(j) == len(stresses) + 1:
+            strains.append(r.strain.copy())
+            stresses.append(r.stress.copy())
+    return RVEResponse(np.array(strains).reshape(-1, 6), np.array(stresses).reshape(-1, 6),
+                       bool(result.completed), "" if result.completed else str(result.reason),
+                       time.perf_counter() - t0)
+
+
+def _operators(mix, box_length, seed):
+    from hcg_fe2.geometry.periodic import generate_periodic_rve
+    from hcg_fe2.rve.operators import RVEOperators
+
+    return RVEOperators(generate_periodic_rve(mix, float(box_length), int(seed)))
+
+
+def average_responses(responses) -> RVEResponse:
+    """Increment-by-increment average over realizations, on the grid points all of them reached."""
+    n = min(r.n for r in responses)
+    if n == 0:
+        return RVEResponse(np.zeros((0, 6)), np.zeros((0, 6)), False, "a realization converged no increment")
+    strain = np.mean([r.strain[:n] for r in responses], axis=0)
+    stress = np.mean([r.stress[:n] for r in responses], axis=0)
+    reasons = "; ".join(r.reason for r in responses if r.reason)
+    return RVEResponse(strain, stress, all(r.completed for r in responses), reasons,
+                       float(sum(r.wall_time for r in responses)))
+
+
+@dataclass
+class Targets:
+    """FS target responses (one averaged :class:`RVEResponse` per history) and their provenance."""
+
+    histories: list
+    responses: list
+    seeds: list
+    parameters: dict
+    mix: dict
+    box_length: float
+
+    def save(self, path) -> None:
+        """HDF5 file (atomic): /history_k/{strain, stress} and the provenance as attributes."""
+        import json
+
+        import h5py
+
+        from hcg_fe2.io.atomic import atomic_path
+
+        with atomic_path(path) as tmp:
+            with h5py.File(tmp, "w") as h5:
+                h5.attrs["format"] = "hcg_fe2 HCG targets"
+                h5.attrs["seeds"] = json.dumps(self.seeds)
+                h5.attrs["parameters"] = json.dumps(self.parameters)
+                h5.attrs["mix"] = json.dumps(self.mix)
+                h5.attrs["box_length"] = self.box_length
+                for k, (h, r) in enumerate(zip(self.histories, self.responses)):
+                    g = h5.create_group(f"history_{k}")
+                    g.attrs["definition"] = json.dumps(h.__dict__)
+                    g.attrs["completed"] = r.completed
+                    g.attrs["reason"] = r.reason
+                    g["strain"] = r.strain
+                    g["stress"] = r.stress
+
+    @classmethod
+    def load(cls, path) -> "Targets":
+        import json
+
+        import h5py
+
+        with h5py.File(path, "r") as h5:
+            if h5.attrs.get("format") != "hcg_fe2 HCG targets":
+                raise InputError(f"{path}: not an hcg_fe2 HCG target file")
+            histories, responses = [], []
+            k = 0
+            while f"history_{k}" in h5:
+                g = h5[f"history_{k}"]
+                histories.append(History(**json.loads(g.attrs["definition"])))
+                responses.append(RVEResponse(g["strain"][()], g["stress"][()], bool(g.attrs["completed"]),
+                                             str(g.attrs["reason"])))
+                k += 1
+            return cls(histories, responses, json.loads(h5.attrs["seeds"]), json.loads(h5.attrs["parameters"]),
+                       json.loads(h5.attrs["mix"]), float(h5.attrs["box_length"]))
+
+
+def compute_targets(mix, material, box_length: float, seeds, histories, solver_options=None) -> Targets:
+    """FS targets: every history on every FS realization, averaged (§2)."""
+    responses = []
+    ops = {s: _operators(mix, box_length, s) for s in seeds}
+    for h in histories:
+        rs = [rve_response(mix, material, box_length, s, h, solver_options, ops[s]) for s in seeds]
+        avg = average_responses(rs)
+        log.info("FS target %s: %d/%d increments, peak |σ| %.3f MPa (%.1f s, %d realizations)", h.type, avg.n,
+                 h.increments, _peak(avg), avg.wall_time, len(seeds))
+        responses.append(avg)
+    return Targets(list(histories), responses, [int(s) for s in seeds], material.to_dict(), mix.to_dict(),
+                   float(box_length))
+
+
+def _peak(r: RVEResponse) -> float:
+    return float(np.max(np.abs(r.stress))) if r.n else 0.0
+
+
+def check_size_rules(fine_mix, factor: float, box_length: float) -> None:
+    """coarse_graining.md §4: the CG RVE has the FS size L and 5·n·da ≤ L (raises InputError)."""
+    da = float(fine_mix.max_aggregate_diameter)
+    n = float(factor)
+    if not 5.0 * n * da <= float(box_length) * (1.0 + 1e-12):
+        raise InputError(f"coarse_graining_factor n = {n:g} is too large for box_length L = {box_length:g} mm: "
+                         f"the CG RVE needs L ≥ 5·n·da = {5 * n * da:g} mm (da = {da:g} mm), i.e. n ≤ "
+                         f"{box_length / (5 * da):.3g}")
+
+
+@dataclass
+class CalibrationSetup:
+    """What to calibrate.
+
+    Attributes:
+        fine_mix: FS ``MixDesign``; the CG mix is ``fine_mix.coarsened(coarse_graining_factor)``.
+        fine_material: FS ``FacetMaterial`` (also the starting point and the fixed parameters).
+        coarse_graining_factor: n ≥ 1.
+        box_length: L of both RVEs, mm.
+        histories: list of :class:`History`.
+        fs_seeds: FS realizations (N_FS = 2 in the paper).
+        cg_seeds: CG realizations (N_CG = 3), the same at every evaluation.
+        parameters: names of the ``FacetMaterial`` fields identified.
+        bounds: {name: (low, high)}; default (0.3, 3) × the FS value.
+        initial: {name: value}; default the FS value.
+        solver_options: RVE ``SolverOptions`` fields.
+        max_evaluations: cap on the optimizer's objective evaluations (``least_squares``
+            max_nfev; the finite-difference Jacobian evaluations come on top).
+        diff_step: relative step of the finite-difference Jacobian. The RVE response moves in
+            small jumps as facets cross branches, so the step must be much larger than
+            round-off (a few per cent).
+        parameter_tolerance: stop when a step changes the parameters by less than this
+            fraction (``least_squares`` xtol).
+    """
+
+    fine_mix: object
+    fine_material: object
+    coarse_graining_factor: float
+    box_length: float
+    histories: list
+    fs_seeds: tuple = (1, 2)
+    cg_seeds: tuple = (11, 12, 13)
+    parameters: tuple = DEFAULT_PARAMETERS
+    bounds: dict = field(default_factory=dict)
+    initial: dict = field(default_factory=dict)
+    solver_options: dict = field(default_factory=dict)
+    max_evaluations: int = 60
+    diff_step: float = 0.02
+    parameter_tolerance: float = 1e-6
+
+    def __post_init__(self):
+        if not self.histories:
+            raise InputError("calibration needs at least one loading history")
+        allowed = self.fine_material.field_names()
+        for p in self.parameters:
+            if p not in allowed:
+                raise InputError(f"calibration parameter {p!r} is not a FacetMaterial field; allowed: {', '.join(allowed)}")
+            if p in ("normal_modulus", "shear_normal_coupling", "density"):
+                raise InputError(f"calibration parameter {p!r}: elastic parameters are not re-identified "
+                                 "(coarse_graining.md §3)")
+        for name in list(self.bounds) + list(self.initial):
+            if name not in self.parameters:
+                raise InputError(f"bounds/initial name {name!r} is not among the calibrated parameters "
+                                 f"{', '.join(self.parameters)}")
+        for name, (lo, hi) in self.bounds.items():
+            if not 0.0 < float(lo) < float(hi):
+                raise InputError(f"bounds[{name!r}] = ({lo}, {hi}) must satisfy 0 < low < high")
+        if not self.fs_seeds or not self.cg_seeds:
+            raise InputError("fs_seeds and cg_seeds must each list at least one seed")
+        if not 1e-15 < float(self.parameter_tolerance) < 0.1:
+            raise InputError(f"parameter_tolerance = {self.parameter_tolerance!r} must lie in (1e-15, 0.1)")
+        if not 1e-6 <= float(self.diff_step) <= 0.2:
+            raise InputError(f"diff_step = {self.diff_step!r} must lie in [1e-6, 0.2]")
+        if self.max_evaluations < 1:
+            raise InputError(f"max_evaluations = {self.max_evaluations!r} must be >= 1")
+        check_size_rules(self.fine_mix, self.coarse_graining_factor, self.box_length)
+        self.coarse_mix = self.fine_mix.coarsened(self.coarse_graining_factor)
+
+    def bounds_of(self, name: str) -> tuple:
+        v = float(getattr(self.fine_material, name))
+        lo, hi = self.bounds.get(name, (0.3 * v, 3.0 * v))
+        return float(lo), float(hi)
+
+    def start(self) -> np.ndarray:
+        x = []
+        for p in self.parameters:
+            lo, hi = self.bounds_of(p)
+            v = float(self.initial.get(p, getattr(self.fine_material, p)))
+            if not lo <= v <= hi:
+                raise InputError(f"initial {p} = {v:g} lies outside its bounds [{lo:g}, {hi:g}]")
+            x.append(v)
+        return np.array(x)
+
+
+@dataclass
+class CalibrationResult:
+    """Outcome of :func:`calibrate`.
+
+    Attributes:
+        parameters: {name: identified value}.
+        material: the CG ``FacetMaterial`` (FS material with the identified values).
+        objective: Φ at the optimum; initial_objective: Φ at the start.
+        iterations: one dict per objective evaluation (x, Φ, wall time).
+        cg_responses: the averaged CG responses at the optimum, per history.
+        start_responses: the same at the starting parameters.
+        targets: the FS :class:`Targets`.
+        optimizer_status, optimizer_message: from ``least_squares``.
+        wall_time: s.
+    """
+
+    parameters: dict
+    material: object
+    objective: float
+    initial_objective: float
+    iterations: list
+    cg_responses: list
+    start_responses: list
+    targets: Targets
+    optimizer_status: int
+    optimizer_message: str
+    wall_time: float
+
+
+class _Objective:
+    """Stacked residual r(x) with Φ = ‖r‖², and the CG responses of the last evaluation."""
+
+    def __init__(self, setup: CalibrationSetup, targets: Targets):
+        self.setup, self.targets = setup, targets
+        self.ops = {s: _operators(setup.coarse_mix, setup.box_length, s) for s in setup.cg_seeds}
+        weights = np.array([h.weight for h in setup.histories], float)
+        self.weights = weights / weights.sum()
+        self.scales = [max(_peak(t), 1e-12) for t in targets.responses]
+        self.sizes = [t.n * 6 for t in targets.responses]
+        self.log: list = []
+        self.cache: dict = {}
+
+    def material(self, x):
+        return self.setup.fine_material.replace(**{p: float(v) for p, v in zip(self.setup.parameters, x)})
+
+    def responses(self, x) -> list:
+        """Averaged CG responses per history at parameters x (the last x is cached)."""
+        key = tuple(np.asarray(x, float).tolist())
+        self.last_was_cached = key in self.cache
+        if not self.last_was_cached:
+            mat = self.material(x)
+            self.cache = {key: [average_responses([rve_response(self.setup.coarse_mix, mat, self.setup.box_length, s, h,
+                                                                self.setup.solver_options, self.ops[s])
+                                                   for s in self.setup.cg_seeds])
+                                for h in self.setup.histories]}
+        return self.cache[key]
+
+    def __call__(self, x) -> np.ndarray:
+        t0 = time.perf_counter()
+        parts = []
+        for k, (cg, fs) in enumerate(zip(self.responses(x), self.targets.responses)):
+            n = min(cg.n, fs.n)                   # common converged part (§5)
+            r = np.zeros((fs.n, 6))
+            r[:n] = (cg.stress[:n] - fs.stress[:n]) / self.scales[k]
+            parts.append(np.sqrt(self.weights[k]) * r.ravel())
+        res = np.concatenate(parts)
+        phi = float(res @ res)
+        if self.last_was_cached:         # the optimizer asked again for the last point
+            return res
+        self.log.append({"x": [float(v) for v in x], "objective": phi, "wall_time_s": time.perf_counter() - t0})
+        log.info("CG evaluation %d: %s → Φ = %.4e", len(self.log),
+                 ", ".join(f"{p} = {v:.5g}" for p, v in zip(self.setup.parameters, x)), phi)
+        return res
+
+
+def calibrate(setup: CalibrationSetup, targets: Targets | None = None) -> CalibrationResult:
+    """Identify the CG parameters (nonlinear least squares, bounded, §2).
+
+    Args:
+        setup: :class:`CalibrationSetup` (validated on construction).
+        targets: precomputed FS targets (must match the setup's histories); computed if None.
+    """
+    from scipy.optimize import least_squares
+
+    t0 = time.perf_counter()
+    if targets is None:
+        targets = compute_targets(setup.fine_mix, setup.fine_material, setup.box_length, setup.fs_seeds,
+                                  setup.histories, setup.solver_options)
+    elif [h.__dict__ for h in targets.histories] != [h.__dict__ for h in setup.histories]:
+        raise InputError("the FS targets were computed for other loading histories than the setup's")
+    for h, t in zip(setup.histories, targets.responses):
+        if t.n == 0:
+            raise InputError(f"the FS target of history {h.type!r} has no converged increment")
+    obj = _Objective(setup, targets)
+    x0 = setup.start()
+    lo = np.array([setup.bounds_of(p)[0] for p in setup.parameters])
+    hi = np.array([setup.bounds_of(p)[1] for p in setup.parameters])
+    r0 = obj(x0)
+    start = obj.responses(x0)
+    sol = least_squares(obj, x0, bounds=(lo, hi), x_scale=np.abs(x0), diff_step=setup.diff_step,
+                        xtol=setup.parameter_tolerance, max_nfev=setup.max_evaluations, method="trf")
+    best = sol.x
+    material = obj.material(best)
+    cg = obj.responses(best)
+    res = obj(best)
+    return CalibrationResult(parameters={p: float(v) for p, v in zip(setup.parameters, best)}, material=material,
+                             objective=float(res @ res), initial_objective=float(r0 @ r0), iterations=obj.log,
+                             cg_responses=cg, start_responses=start, targets=targets, optimizer_status=int(sol.status),
+                             optimizer_message=str(sol.message), wall_time=time.perf_counter() - t0)

@@ -1,0 +1,206 @@
+# SPDX-License-Identifier: MIT
+"""``hcg-fe2 cg-calibrate CONFIG.toml --outdir DIR``: an HCG calibration as a user runs it.
+
+Owns the TOML schema of calibrations (README, "Coarse-graining calibration"), the run and its
+outputs, all written atomically:
+
+* ``targets.h5`` — the FS target responses (reused by a later run with ``[output] targets``);
+* ``calibration.json`` — resolved config, identified parameters, objective at the start and
+  the optimum, every evaluation (parameters, Φ, wall time), seeds, versions, wall time;
+* ``evaluations.csv`` — the same evaluations as a table;
+* ``cg_material.toml`` — the identified CG facet material as a ``[material]`` table that a
+  discrete, RVE or FE² config can include (``preset`` + the identified fields);
+* ``fit.png`` — FS targets vs CG responses at the start and at the optimum, per history.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.errors import InputError
+
+log = logging.getLogger(__name__)
+
+SCHEMA = {
+    "title": ANY,
+    "fine": {"mix": ANY, "material": ANY},
+    "coarse_graining_factor": ANY,
+    "rve": {"box_length": ANY, "fs_seeds": ANY, "cg_seeds": ANY},
+    "history": [{"type": ANY, "max_strain": ANY, "increments": ANY, "weight": ANY, "stop_after_peak": ANY}],
+    "parameters": {"names": ANY, "bounds": ANY, "initial": ANY},
+    "solver": ANY,
+    "optimizer": {"max_evaluations": ANY, "diff_step": ANY, "parameter_tolerance": ANY},
+    "output": {"targets": ANY},
+}
+
+
+def build_setup(cfg: dict):
+    """The :class:`~hcg_fe2.cg.calibration.CalibrationSetup` of a configuration (validated)."""
+    from hcg_fe2.cg.calibration import DEFAULT_PARAMETERS, CalibrationSetup, History
+    from hcg_fe2.geometry.mix import mix_from_config
+    from hcg_fe2.ldpm.material import material_from_config
+
+    for key in ("fine", "coarse_graining_factor", "rve", "history"):
+        if key not in cfg:
+            raise InputError(f"missing {key!r} in the calibration configuration")
+    fine = cfg["fine"]
+    mix = mix_from_config(fine.get("mix", "benchmark"))
+    material = material_from_config(fine.get("material", {"preset": "A"}))
+    rve = cfg["rve"]
+    if "box_length" not in rve:
+        raise InputError("missing rve.box_length (mm)")
+    histories = []
+    for i, h in enumerate(cfg["history"]):
+        if "type" not in h:
+            raise InputError(f"history[{i}] needs a type ({', '.join(('uniaxial_tension', 'unconfined_compression'))})")
+        histories.append(History(**h))
+    params = cfg.get("parameters", {})
+    bounds = {k: tuple(v) for k, v in params.get("bounds", {}).items()}
+    for k, v in bounds.items():
+        if len(v) != 2:
+            raise InputError(f"parameters.bounds.{k} must be [low, high]")
+    seeds = {}
+    for key, default in (("fs_seeds", (1, 2)), ("cg_seeds", (11, 12, 13))):
+        s = rve.get(key, default)
+        if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in s):
+            raise InputError(f"rve.{key} = {s!r} must be a list of integers >= 0")
+        seeds[key] = tuple(s)
+    return CalibrationSetup(fine_mix=mix, fine_material=material,
+                            coarse_graining_factor=float(cfg["coarse_graining_factor"]),
+                            box_length=float(rve["box_length"]), histories=histories, **seeds,
+                            parameters=tuple(params.get("names", DEFAULT_PARAMETERS)), bounds=bounds,
+                            initial=dict(params.get("initial", {})), solver_options=dict(cfg.get("solver", {})),
+                            **_optimizer(cfg.get("optimizer", {})))
+
+
+def _optimizer(o: dict) -> dict:
+    out = {"max_evaluations": o.get("max_evaluations", 60)}
+    if not (isinstance(out["max_evaluations"], int) and not isinstance(out["max_evaluations"], bool)):
+        raise InputError(f"optimizer.max_evaluations = {out['max_evaluations']!r} must be an integer >= 1")
+    for key in ("diff_step", "parameter_tolerance"):
+        if key in o:
+            try:
+                out[key] = float(o[key])
+            except (TypeError, ValueError):
+                raise InputError(f"optimizer.{key} = {o[key]!r} must be a number") from None
+    return out
+
+
+def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
+    """Load, override and validate a calibration configuration (no heavy work)."""
+    cfg = load_toml(path) if config is None else config
+    cfg = apply_overrides(cfg, overrides)
+    check_schema(cfg, SCHEMA)
+    build_setup(cfg)
+    if "solver" in cfg:
+        from hcg_fe2.rve.solver import SolverOptions
+
+        SolverOptions.from_dict(dict(cfg["solver"]))
+    return cfg
+
+
+def run(cfg: dict, outdir):
+    """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`."""
+    from hcg_fe2.cg.calibration import Targets, calibrate, compute_targets
+    from hcg_fe2.io.results import versions, write_history_csv, write_json
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    setup = build_setup(cfg)
+    target_file = cfg.get("output", {}).get("targets")
+    targets = None
+    if target_file and Path(target_file).is_file():
+        targets = Targets.load(target_file)
+        log.info("FS targets read from %s", target_file)
+    if targets is None:
+        targets = compute_targets(setup.fine_mix, setup.fine_material, setup.box_length, setup.fs_seeds,
+                                  setup.histories, setup.solver_options)
+    targets.save(outdir / "targets.h5")
+    if target_file and not Path(target_file).is_file():
+        targets.save(target_file)
+    result = calibrate(setup, targets)
+    info = {"config": cfg, "parameters": result.parameters,
+            "fine_parameters": {p: float(getattr(setup.fine_material, p)) for p in setup.parameters},
+            "objective": result.objective, "initial_objective": result.initial_objective,
+            "evaluations": result.iterations, "optimizer": {"status": result.optimizer_status,
+                                                             "message": result.optimizer_message},
+            "coarse_mix": setup.coarse_mix.to_dict(), "fs_seeds": list(setup.fs_seeds),
+            "cg_seeds": list(setup.cg_seeds), "cg_material": result.material.to_dict(),
+            "targets": [{"history": h.__dict__, "increments": t.n, "completed": t.completed, "reason": t.reason}
+                        for h, t in zip(targets.histories, targets.responses)],
+            "wall_time_s": time.perf_counter() - t0, "versions": versions()}
+    write_json(outdir / "calibration.json", info)
+    write_history_csv(outdir / "evaluations.csv", "hcg_fe2 HCG calibration: one row per objective evaluation; "
+                      "parameters in mm, MPa; objective Φ dimensionless",
+                      ["evaluation"] + list(setup.parameters) + ["objective", "wall_time_s"],
+                      [[i + 1] + e["x"] + [e["objective"], e["wall_time_s"]] for i, e in enumerate(result.iterations)])
+    _write_material_toml(outdir / "cg_material.toml", setup, result)
+    _plot_fit(outdir / "fit.png", setup, targets, result.start_responses, result.cg_responses, cfg.get("title", "HCG calibration"))
+    return result
+
+
+def _write_material_toml(path, setup, result) -> None:
+    from hcg_fe2.io.atomic import atomic_write_text
+
+    lines = [f"# CG facet parameters identified by hcg-fe2 cg-calibrate (n = {setup.coarse_graining_factor:g}, "
+             f"L = {setup.box_length:g} mm); use with the coarse-grained mix", "[material]"]
+    for k, v in result.material.to_dict().items():
+        lines.append(f"{k} = {float(v)!r}")
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _plot_fit(path, setup, targets, start, final, title) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hcg_fe2.io.results import save_figure
+
+    k = len(targets.histories)
+    fig, axes = plt.subplots(1, k, figsize=(5.2 * k, 4), squeeze=False)
+    for ax, h, t, s, f in zip(axes[0], targets.histories, targets.responses, start or [None] * k, final):
+        sign = 1.0 if h.type == "uniaxial_tension" else -1.0
+        for resp, style, label in ((t, "k-", "FS target"), (s, "b:", "CG start"), (f, "r--", "CG calibrated")):
+            if resp is None or resp.n == 0:
+                continue
+            e = np.concatenate([[0.0], sign * resp.strain[:, 0]])
+            sg = np.concatenate([[0.0], sign * resp.stress[:, 0]])
+            ax.plot(1e3 * e, sg, style, label=label)
+        ax.set_xlabel("|ε̄11| [‰]")
+        ax.set_ylabel("|σ̄11| [MPa]")
+        ax.set_title(f"{h.type.replace('_', ' ')}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def cmd_calibrate(args) -> int:
+    """Handler of ``hcg-fe2 cg-calibrate CONFIG.toml --outdir DIR [--set key=value ...]``."""
+    from hcg_fe2.io.results import prepare_run_folder
+
+    outdir, cfg = prepare_run_folder(args, resolve_config, "cg-calibrate")
+    r = run(cfg, outdir)
+    print("identified: " + ", ".join(f"{k} = {v:.5g}" for k, v in r.parameters.items()) + "\n"
+          f"objective: {r.initial_objective:.4e} → {r.objective:.4e} in {len(r.iterations)} evaluations\n"
+          f"wall time: {r.wall_time:.1f} s\n"
+          f"outputs: {outdir}/calibration.json, evaluations.csv, cg_material.toml, targets.h5, fit.png")
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    """Register ``cg-calibrate`` on the ``hcg-fe2`` subparsers."""
+    c = subparsers.add_parser("cg-calibrate", help="identify coarse-grained facet parameters from fine-scale "
+                                                   "periodic RVE responses (HCG)")
+    c.add_argument("config", help="calibration configuration (TOML, schema in README)")
+    c.add_argument("--outdir", required=True, help="output folder")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a configuration entry, e.g. --set coarse_graining_factor=1.5 (repeatable)")
+    c.set_defaults(func=cmd_calibrate)
