@@ -4,6 +4,8 @@ setup:
 	bash scripts/setup.sh
 demo: setup
 	.venv/bin/python demos/demo_geometry.py --outdir results/demo_geometry
+	OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --allow-run-as-root --oversubscribe -n 2 \
+	  .venv/bin/python -m mpi4py demos/demo_fe2_prism.py --outdir results/demo_fe2
 test: setup
 	bash scripts/test.sh
 bench: setup

@@ -110,7 +110,7 @@ def main(argv=None):
         summary = comm.bcast(json.loads(path.read_text()) if comm.rank == 0 else None, root=0)
     if comm.rank == 0:
         for case, res in summary.items():
-            if "discrete_wall_s" in res:
+            if isinstance(res, dict) and "discrete_wall_s" in res:
                 print(f"demo prism {case}: FE² {res['fe2_wall_s']:.1f} s vs discrete LDPM {res['discrete_wall_s']:.1f} s "
                       f"→ wall-time ratio FE²/discrete = {res['wall_time_ratio_fe2_over_discrete']:.2f} "
                       f"({res.get('fe2_rve_solves', '?')} RVE solves, peak FE² {res.get('fe2_peak_MPa', float('nan')):.2f}"

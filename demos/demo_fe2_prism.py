@@ -122,7 +122,11 @@ def main(argv=None):
     with atomic_path(out / "fe2_vs_discrete.png") as tmp:
         fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
-    atomic_write_text(out / "summary.json", json.dumps(results, indent=2))
+    from hcg_fe2.io.results import versions
+
+    atomic_write_text(out / "summary.json", json.dumps(
+        {**results, "parameters": {"element_size_mm": args.element_size, "steps": args.steps, "seed": args.seed,
+                                   "ranks": comm.size}, "versions": versions()}, indent=2))
     for case, res in results.items():
         line = f"{case}: FE² {res['fe2_wall_s']:.1f} s, peak {res['fe2_peak_MPa']:.2f} MPa"
         if "discrete_wall_s" in res:
