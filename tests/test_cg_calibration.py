@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hcg_fe2.cg.calibration import CalibrationSetup, History, Targets, calibrate, check_size_rules, compute_targets
+from hcg_fe2.cg.calibration import (CalibrationSetup, History, Targets, calibrate, characteristic_length_bound,
+                                    check_size_rules, compute_targets)
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.ldpm.material import get_material
@@ -46,6 +47,18 @@ def test_targets_round_trip_hdf5(targets, tmp_path):
     back = Targets.load(tmp_path / "t.h5")
     assert back.histories == targets.histories and back.seeds == [1]
     np.testing.assert_array_equal(back.responses[0].stress, t.stress)
+    np.testing.assert_array_equal(back.responses[0].dissipated_energy, t.dissipated_energy)
+
+
+def test_rve_below_critical_size_passes_and_snap_back_is_refused(targets):
+    """§4 rule 3: L < l_cr. Set A (ℓt = 500 mm) at L = 60 mm softens smoothly, and its l_ch
+    lower bound exceeds L; with ℓt = 10 mm the same RVE snaps back and is refused."""
+    bound = characteristic_length_bound(targets.responses[0], 60.0)
+    print(f"set A, L = 60 mm: l_ch ≥ {bound:.1f} mm")
+    assert targets.responses[0].completed and bound > 60.0
+    brittle = MATERIAL.replace(tensile_characteristic_length=10.0)
+    with pytest.raises(InputError, match="snap-back means L ≥ l_cr"):
+        compute_targets(MIX, brittle, 60.0, [1], [TENSION])
 
 
 def test_identity_calibration_recovers_fine_parameters(targets):

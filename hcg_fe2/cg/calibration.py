@@ -36,7 +36,8 @@ from hcg_fe2.errors import InputError, require_positive
 log = logging.getLogger(__name__)
 
 __all__ = ["History", "RVEResponse", "Targets", "CalibrationSetup", "CalibrationResult", "rve_response",
-           "average_responses", "compute_targets", "calibrate", "check_size_rules", "DEFAULT_PARAMETERS"]
+           "average_responses", "compute_targets", "calibrate", "check_size_rules", "characteristic_length_bound",
+           "DEFAULT_PARAMETERS"]
 
 #: Facet parameters identified by default (coarse_graining.md §3, reinforced-concrete setting).
 DEFAULT_PARAMETERS = ("tensile_strength", "shear_tensile_strength_ratio", "tensile_characteristic_length")
@@ -87,9 +88,10 @@ class RVEResponse:
     Attributes:
         strain: (n, 6) Mandel macro strain at the converged grid points j = 1..n (n ≤ N_s).
         stress: (n, 6) Mandel stress, MPa.
-        completed: the whole path was followed.
+        completed: the whole path was followed (or its stop-after-peak rule ended it).
         reason: why it stopped (empty if completed).
         wall_time: s.
+        dissipated_energy: (n,) energy dissipated per unit RVE volume, N·mm/mm³ = MPa.
     """
 
     strain: np.ndarray
@@ -97,6 +99,7 @@ class RVEResponse:
     completed: bool
     reason: str = ""
     wall_time: float = 0.0
+    dissipated_energy: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n(self) -> int:
@@ -118,15 +121,16 @@ def rve_response(mix, material, box_length: float, seed: int, history: History,
     solver = PeriodicRVESolver(ops, material, SolverOptions.from_dict(dict(solver_options or {})))
     result = run_path(solver, history.path(), stop_after_peak=history.stop_after_peak)
     n_s = history.increments
-    strains, stresses = [], []
+    strains, stresses, dissipated = [], [], []
     for r in result.records:                       # keep the grid points (bisections add others)
         j = r.lam * n_s
         if abs(j - round(j)) < 1e-9 and round(j) == len(stresses) + 1:
             strains.append(r.strain.copy())
             stresses.append(r.stress.copy())
+            dissipated.append(float(r.dissipated_energy))
     return RVEResponse(np.array(strains).reshape(-1, 6), np.array(stresses).reshape(-1, 6),
                        bool(result.completed), "" if result.completed else str(result.reason),
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, np.array(dissipated))
 
 
 def _operators(mix, box_length, seed):
@@ -143,9 +147,10 @@ def average_responses(responses) -> RVEResponse:
         return RVEResponse(np.zeros((0, 6)), np.zeros((0, 6)), False, "a realization converged no increment")
     strain = np.mean([r.strain[:n] for r in responses], axis=0)
     stress = np.mean([r.stress[:n] for r in responses], axis=0)
+    dissipated = np.mean([r.dissipated_energy[:n] for r in responses], axis=0)
     reasons = "; ".join(r.reason for r in responses if r.reason)
     return RVEResponse(strain, stress, all(r.completed for r in responses), reasons,
-                       float(sum(r.wall_time for r in responses)))
+                       float(sum(r.wall_time for r in responses)), dissipated)
 
 
 @dataclass
@@ -181,6 +186,7 @@ class Targets:
                     g.attrs["reason"] = r.reason
                     g["strain"] = r.strain
                     g["stress"] = r.stress
+                    g["dissipated_energy"] = r.dissipated_energy
 
     @classmethod
     def load(cls, path) -> "Targets":
@@ -197,18 +203,47 @@ class Targets:
                 g = h5[f"history_{k}"]
                 histories.append(History(**json.loads(g.attrs["definition"])))
                 responses.append(RVEResponse(g["strain"][()], g["stress"][()], bool(g.attrs["completed"]),
-                                             str(g.attrs["reason"])))
+                                             str(g.attrs["reason"]), 0.0, g["dissipated_energy"][()]))
                 k += 1
             return cls(histories, responses, json.loads(h5.attrs["seeds"]), json.loads(h5.attrs["parameters"]),
                        json.loads(h5.attrs["mix"]), float(h5.attrs["box_length"]))
 
 
+def characteristic_length_bound(response: RVEResponse, box_length: float) -> float:
+    """Lower bound of the macroscopic characteristic length l_ch = E·G_F/f_t² (mm) from a tension response.
+
+    E is the secant modulus of the first increment, f_t the peak σ̄11, and G_F ≥ W·L with W the
+    energy dissipated per unit volume at the last increment (a crack through the RVE: energy
+    per unit area W·L³/L²). The path stops before the crack is fully open, so G_F — and l_ch —
+    are underestimated.
+    """
+    if response.n == 0 or response.dissipated_energy.size == 0:
+        return 0.0
+    e_mod = response.stress[0, 0] / response.strain[0, 0]
+    f_t = float(np.max(response.stress[:, 0]))
+    g_f = float(response.dissipated_energy[-1]) * float(box_length)
+    return float(e_mod * g_f / (f_t * f_t)) if f_t > 0.0 else 0.0
+
+
 def compute_targets(mix, material, box_length: float, seeds, histories, solver_options=None) -> Targets:
-    """FS targets: every history on every FS realization, averaged (§2)."""
+    """FS targets: every history on every FS realization, averaged (§2).
+
+    Refuses (InputError) an RVE whose FS tension response cannot be followed past the peak —
+    the snap-back of an RVE at or above the critical size l_cr (coarse_graining.md §4, rule 3).
+    """
     responses = []
     ops = {s: _operators(mix, box_length, s) for s in seeds}
     for h in histories:
         rs = [rve_response(mix, material, box_length, s, h, solver_options, ops[s]) for s in seeds]
+        if h.type == "uniaxial_tension":
+            for s, r in zip(seeds, rs):
+                if not r.completed:
+                    raise InputError(
+                        f"the fine-scale tension response of RVE seed {s} (L = {box_length:g} mm) cannot be "
+                        f"followed past increment {r.n} of {h.increments} ({r.reason}): a snap-back means "
+                        f"L ≥ l_cr, the critical RVE size (coarse_graining.md §4); l_ch ≥ "
+                        f"{characteristic_length_bound(r, box_length):.3g} mm from the converged part. Use a "
+                        "smaller box_length (and so a smaller coarse_graining_factor) or smaller increments")
         avg = average_responses(rs)
         log.info("FS target %s: %d/%d increments, peak |σ| %.3f MPa (%.1f s, %d realizations)", h.type, avg.n,
                  h.increments, _peak(avg), avg.wall_time, len(seeds))

@@ -105,7 +105,7 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 def run(cfg: dict, outdir):
     """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`."""
-    from hcg_fe2.cg.calibration import Targets, calibrate, compute_targets
+    from hcg_fe2.cg.calibration import Targets, calibrate, characteristic_length_bound, compute_targets
     from hcg_fe2.io.results import versions, write_history_csv, write_json
 
     outdir = Path(outdir)
@@ -131,7 +131,10 @@ def run(cfg: dict, outdir):
                                                              "message": result.optimizer_message},
             "coarse_mix": setup.coarse_mix.to_dict(), "fs_seeds": list(setup.fs_seeds),
             "cg_seeds": list(setup.cg_seeds), "cg_material": result.material.to_dict(),
-            "targets": [{"history": h.__dict__, "increments": t.n, "completed": t.completed, "reason": t.reason}
+            "targets": [{"history": h.__dict__, "increments": t.n, "completed": t.completed, "reason": t.reason,
+                         "peak_stress_MPa": float(np.max(np.abs(t.stress))) if t.n else None,
+                         "characteristic_length_lower_bound_mm": characteristic_length_bound(t, setup.box_length)
+                         if h.type == "uniaxial_tension" else None}
                         for h, t in zip(targets.histories, targets.responses)],
             "wall_time_s": time.perf_counter() - t0, "versions": versions()}
     write_json(outdir / "calibration.json", info)
