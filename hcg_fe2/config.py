@@ -84,6 +84,14 @@ def check_schema(config, schema, where: str = "") -> None:
         check_schema(value, schema[key], f"{where}.{key}" if where else key)
 
 
+def options_from_table(cls, table, where: str):
+    """An options dataclass ``cls`` from a configuration table; unknown keys raise InputError
+    naming ``where`` and the allowed fields (the dataclass validates the values)."""
+    table = dict(table or {})
+    check_schema(table, {name: ANY for name in cls.__dataclass_fields__}, where)
+    return cls(**table)
+
+
 def require(config: dict, key: str, where: str):
     """Value of a required key, or InputError naming it."""
     if key not in config:

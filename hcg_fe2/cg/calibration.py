@@ -388,7 +388,6 @@ class _Objective:
         weights = np.array([h.weight for h in setup.histories], float)
         self.weights = weights / weights.sum()
         self.scales = [max(_peak(t), 1e-12) for t in targets.responses]
-        self.sizes = [t.n * 6 for t in targets.responses]
         self.log: list = []
         self.cache: dict = {}
 

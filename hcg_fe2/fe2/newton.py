@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hcg_fe2.config import options_from_table
 from hcg_fe2.errors import InputError, require_positive, require_range
 
 log = logging.getLogger(__name__)
@@ -65,12 +66,7 @@ class NewtonOptions:
 
     @classmethod
     def from_dict(cls, d: dict) -> "NewtonOptions":
-        d = dict(d or {})
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise InputError(f"unknown key(s) {sorted(unknown)} in [newton]; allowed: "
-                             f"{', '.join(cls.__dataclass_fields__)}")
-        o = cls(**d)
+        o = options_from_table(cls, d, "newton")
         require_positive("newton.rtol", o.rtol)
         require_positive("newton.atol", o.atol, "N")
         require_positive("newton.stol", o.stol)
@@ -185,12 +181,7 @@ class StepOptions:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StepOptions":
-        d = dict(d or {})
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise InputError(f"unknown key(s) {sorted(unknown)} in [load] step control; allowed: "
-                             f"{', '.join(cls.__dataclass_fields__)}")
-        o = cls(**d)
+        o = options_from_table(cls, d, "load (step control)")
         require_range("load.cutback_factor", o.cutback_factor, 0.0, 1.0, low_open=True, high_open=True)
         if not o.grow_factor >= 1.0:
             raise InputError(f"load.grow_factor = {o.grow_factor!r} must be >= 1")

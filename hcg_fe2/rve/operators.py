@@ -704,7 +704,6 @@ class RVEOperators:
         """The K_ff matrix with the given CSC data (shares the pattern arrays)."""
         m = sp.csc_matrix((k_data, self.indices, self.indptr), shape=(self.n_dofs, self.n_dofs))
         m.has_sorted_indices = True
-        m.structurally_symmetric = True     # lets MumpsLU skip the CSR conversion
         m.csr_order = self.csr_order        # CSR data = data[csr_order] (same index arrays)
         return m
 

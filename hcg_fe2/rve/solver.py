@@ -35,6 +35,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from hcg_fe2.config import options_from_table
 from hcg_fe2.errors import InputError, require_choice, require_positive
 from hcg_fe2.ldpm.facet_law import FacetState
 from hcg_fe2.ldpm.kinematics import mandel_from_tensor
@@ -145,12 +146,17 @@ class SolverOptions:
     @classmethod
     def from_dict(cls, values: dict) -> "SolverOptions":
         """Build from a mapping of field names (unknown keys raise InputError)."""
-        allowed = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - allowed)
-        if unknown:
-            raise InputError(f"unknown RVE solver option(s) {', '.join(unknown)}; allowed: "
-                             f"{', '.join(sorted(allowed))}")
-        return cls(**values)
+        return options_from_table(cls, values, "RVE solver options")
+
+
+def _copy_optional(target, source):
+    """``source`` copied into ``target`` in place where possible (either may be None)."""
+    if source is None:
+        return None
+    if target is None or target.shape != source.shape:
+        return source.copy()
+    np.copyto(target, source)
+    return target
 
 
 @dataclass
@@ -199,21 +205,11 @@ class RVEState:
         np.copyto(self.stress, other.stress)
         np.copyto(self.stress_full, other.stress_full)
         np.copyto(self.tangent, other.tangent)
-        if other.modes is None:
-            self.modes = None
-        elif self.modes is None:
-            self.modes = other.modes.copy()
-        else:
-            np.copyto(self.modes, other.modes)
+        self.modes = _copy_optional(self.modes, other.modes)
         self.factorization = other.factorization
         self.elastic = other.elastic
         self.substeps = other.substeps
-        if other.k_mf is None:
-            self.k_mf = None
-        elif self.k_mf is None:
-            self.k_mf = other.k_mf.copy()
-        else:
-            np.copyto(self.k_mf, other.k_mf)
+        self.k_mf = _copy_optional(self.k_mf, other.k_mf)
 
     @property
     def dissipated_energy(self) -> float:
@@ -372,17 +368,11 @@ def _have_mumps() -> bool:
 class MumpsLU:
     """Sparse LU with MUMPS through petsc4py (sequential), same interface as ``SparseLU``.
 
-    Hand-over without conversion where possible:
+    A matrix from ``RVEOperators.csc`` (symmetric pattern, attribute ``csr_order``) is handed
+    over without conversion: its CSC index arrays are also its CSR index arrays, and its CSR
+    data are ``data[csr_order]`` (one gather). Any other matrix is converted to CSR.
 
-    * a matrix from ``RVEOperators.csc`` (symmetric pattern, attribute ``csr_order``): its CSC
-      index arrays are also its CSR index arrays, and its CSR data are ``data[csr_order]`` (one
-      gather);
-    * another CSC matrix flagged ``structurally_symmetric``: its CSC arrays are the CSR arrays
-      of its transpose, which is factorized and solved with ``solveTranspose``;
-    * anything else is converted to CSR.
-
-    Several right-hand sides (n, k > 1) of a non-transposed factorization are solved in one
-    MUMPS call (``MatMatSolve``, the factors are read once: ≈ 4× faster than k single solves
+    Several right-hand sides (n, k > 1) are solved in one MUMPS call (``MatMatSolve``, the factors are read once: ≈ 4× faster than k single solves
     for the 6 columns of K_fM on a ~200-particle RVE).
     """
 
@@ -392,14 +382,11 @@ class MumpsLU:
         if not _have_mumps():
             raise InputError("backend = 'mumps' needs petsc4py with MUMPS")
         order = getattr(matrix, "csr_order", None) if sp.isspmatrix_csc(matrix) else None
-        self._transposed = (order is None and sp.isspmatrix_csc(matrix)
-                            and bool(getattr(matrix, "structurally_symmetric", False)))
         if order is not None:
             indptr, indices, data = matrix.indptr, matrix.indices, matrix.data[order]
         else:
-            a = matrix if self._transposed else matrix.tocsr()
-            if not self._transposed:
-                a.sort_indices()
+            a = sp.csr_matrix(matrix)
+            a.sort_indices()
             indptr, indices, data = a.indptr, a.indices, a.data
         self.shape = matrix.shape
         self._mat = PETSc.Mat().createAIJ(size=self.shape, csr=(indptr.astype(PETSc.IntType),
@@ -434,17 +421,11 @@ class MumpsLU:
     def solve(self, rhs) -> np.ndarray:
         r = np.asarray(rhs, dtype=np.float64)
         cols = r.reshape(self.shape[0], -1)
-        if cols.shape[1] > 1 and not self._transposed:
+        if cols.shape[1] > 1:
             return self._solve_many(cols).reshape(r.shape)
-        out = np.empty_like(cols)
-        for j in range(cols.shape[1]):
-            self._b.setArray(np.ascontiguousarray(cols[:, j]))
-            if self._transposed:
-                self._ksp.solveTranspose(self._b, self._x)
-            else:
-                self._ksp.solve(self._b, self._x)
-            out[:, j] = self._x.getArray()
-        return out.reshape(r.shape)
+        self._b.setArray(np.ascontiguousarray(cols[:, 0]))
+        self._ksp.solve(self._b, self._x)
+        return self._x.getArray().copy().reshape(r.shape)
 
     def _solve_many(self, cols) -> np.ndarray:
         """(n, k) solutions of A X = B for the (n, k) right-hand sides B (one MatMatSolve)."""
