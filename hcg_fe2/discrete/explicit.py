@@ -19,6 +19,13 @@ R^n = f_int^n − f_ext^n + M (v^{n+½} − v^{n−½})/Δt. Energies: internal 
 work; kinetic K^n = ½ v^n·M v^n with v^n = ½(v^{n−½} + v^{n+½}); external work W_ext by point
 loads and reactions (trapezoidal in time); damping work W_damp; balance error
 |W_ext − W_int − K − W_damp| / max(|W_ext|, |W_int| + K).
+
+Attachments (steel bars, contact plates) couple to the LDPM nodes through the small
+:class:`Attachment` protocol: they add lumped mass and Gershgorin row sums before the step is
+chosen, add their nodal forces to the rank-local force buffer before the ghost scatter, may
+integrate DOFs of their own (bar rotations) and report named energies, history columns and
+checkpoint arrays. Their energies enter the balance: W_ext includes the work of driven plates,
+W_int the steel and contact work, K the kinetic energy of their own DOFs.
 """
 from __future__ import annotations
 
@@ -54,6 +61,74 @@ class Energies:
         return abs(resid) / scale if scale > 1e-300 else 0.0
 
 
+@dataclass
+class AttachmentEnergies:
+    """Rank-local energies of an attachment, N·mm (each contribution counted on one rank only).
+
+    ``external_work``: work done on the system by driven parts (e.g. a loading plate);
+    ``internal_work``: work of the attachment's internal forces (steel, penalty springs, friction),
+    dissipated part included; ``kinetic``: kinetic energy of DOFs the attachment integrates itself;
+    ``dissipated``: the irreversible part of ``internal_work`` (plastic work, friction).
+    """
+
+    external_work: float = 0.0
+    internal_work: float = 0.0
+    kinetic: float = 0.0
+    dissipated: float = 0.0
+
+
+class Attachment:
+    """Protocol (base class with no-op defaults) of a component coupled to the LDPM nodes.
+
+    Call order per step of :class:`ExplicitSolver`: after the nodal displacements q^{n} are set,
+    :meth:`add_forces` adds the attachment's internal forces (sign of f_int) to the rank-local
+    buffer; after the LDPM velocities are updated, :meth:`advance` integrates the attachment's
+    own DOFs over Δt. Every contribution to a rank-local buffer is added on exactly one rank
+    (the solver's ghost scatter sums them), except :meth:`nodal_mass`, which must be equal on
+    every rank that holds the node (owned or ghost).
+    """
+
+    name = "attachment"
+
+    def bind(self, solver: "ExplicitSolver") -> None:
+        """Called once by the solver before masses and the time step are set up."""
+
+    def nodal_mass(self) -> np.ndarray | None:
+        """(n_local, 6) lumped mass/inertia added to the LDPM nodes, or None."""
+        return None
+
+    def stiffness_rows(self) -> np.ndarray | None:
+        """(n_local, 6) rank-local contributions to the Gershgorin row sums, or None."""
+        return None
+
+    def stable_time_step(self) -> float:
+        """Stable step of the attachment's own DOFs alone, s (inf if it has none; collective)."""
+        return np.inf
+
+    def add_forces(self, time: float, u: np.ndarray, theta: np.ndarray, out: np.ndarray) -> None:
+        """Add internal forces at time t (the state of q^n) to ``out`` (n_local, 6)."""
+
+    def advance(self, dt: float, damping: float) -> None:
+        """Leap-frog update of the attachment's own DOFs from the forces of the last
+        :meth:`add_forces` (called before :meth:`energies` of the same step, so the kinetic
+        energy at t^n can use ½(v^{n−½} + v^{n+½}))."""
+
+    def energies(self) -> AttachmentEnergies:
+        """Rank-local energies at the time of the last :meth:`add_forces` call."""
+        return AttachmentEnergies()
+
+    def history(self) -> dict:
+        """{column name with unit: global value} at the last :meth:`add_forces` (collective)."""
+        return {}
+
+    def checkpoint(self) -> dict:
+        """{name: array} of the state, partition independent (collective; used on rank 0)."""
+        return {}
+
+    def restore(self, arrays: dict) -> None:
+        """Restore the state written by :meth:`checkpoint` (every rank receives the arrays)."""
+
+
 class ExplicitSolver:
     """Leap-frog solver on a :class:`~hcg_fe2.discrete.partition.LocalPart`.
 
@@ -66,10 +141,12 @@ class ExplicitSolver:
         time_step_factor: safety factor in (0, 1] on the stable step.
         damping: mass-proportional damping coefficient c ≥ 0, 1/s (translations and rotations).
         density_scaling: mass-scaling factor ≥ 1 applied to all masses and inertias.
+        attachments: :class:`Attachment` objects (steel bars, contact plates).
     """
 
     def __init__(self, part, material, dofs, node_sets: dict, *, time_step: float | None = None,
-                 time_step_factor: float = 0.9, damping: float = 0.0, density_scaling: float = 1.0):
+                 time_step_factor: float = 0.9, damping: float = 0.0, density_scaling: float = 1.0,
+                 attachments=()):
         if not 0.0 < time_step_factor <= 1.0:
             raise InputError(f"time_step_factor = {time_step_factor!r} must lie in (0, 1]")
         if not damping >= 0.0:
@@ -90,6 +167,13 @@ class ExplicitSolver:
         self.mass = np.zeros((n, 6))
         self.mass[:, :3] = (part.mass * rho_ratio * density_scaling)[:, None]
         self.mass[:, 3:] = part.rotational_inertia * rho_ratio * density_scaling
+        self.density_scaling = float(density_scaling)
+        self.attachments = list(attachments)
+        for a in self.attachments:
+            a.bind(self)
+            extra = a.nodal_mass()
+            if extra is not None:
+                self.mass += extra * density_scaling
         if np.any(self.mass <= 0.0):
             raise InputError("a node has zero mass or inertia (isolated node?)")
         self.tet_points = np.ascontiguousarray(part.x0[part.tets_local])
@@ -133,7 +217,13 @@ class ExplicitSolver:
         local = elastic_stiffness_row_sums(f.area, f.length, f.normal, f.tangent_m, f.tangent_l, f.lever_a,
                                            f.lever_b, f.node_a, f.node_b, self.part.n_local_nodes, e_normal,
                                            e_t, method="facet")
-        rows = self.part.assemble(local, self._work)
+        local6 = np.zeros((self.part.n_local_nodes, 6))
+        local6[:] = local
+        for a in self.attachments:
+            extra = a.stiffness_rows()
+            if extra is not None:
+                local6 += extra
+        rows = self.part.assemble(local6, self._work)
         own = slice(0, self.n_owned)
         if self.n_owned:
             st = stable_time_step(rows[own], self.mass[own, 0], self.mass[own, 3:], safety=1.0)
@@ -141,6 +231,10 @@ class ExplicitSolver:
         else:
             best = (np.inf, -1, -1)
         best = min(self.comm.allgather(best))
+        for k, a in enumerate(self.attachments):
+            dt_a = a.stable_time_step()
+            if dt_a < best[0]:
+                best = (dt_a, -1 - k, -1)
         return _StableStep(dt_critical=best[0], node=best[1], dof=best[2])
 
     # ------------------------------------------------------------------ mechanics
@@ -159,6 +253,8 @@ class ExplicitSolver:
         update(self.params, self._strain, eps_v, f.length, f.area, self.state, self.state)
         scatter_internal_forces(self.state.stress, f.area, f.normal, f.tangent_m, f.tangent_l, f.lever_a,
                                 f.lever_b, f.node_a, f.node_b, self._local[:, :3], self._local[:, 3:])
+        for a in self.attachments:
+            a.add_forces(self.time, self.u, self.theta, self._local)
         self.f_int = self.part.assemble(self._local, self._work)
 
     def q(self) -> np.ndarray:
@@ -187,11 +283,16 @@ class ExplicitSolver:
                                               * (q - self._previous_q))[own]))
         if self.damping > 0.0:
             self._local_damping += self.damping * dt * float(np.sum((self.mass * v_now * v_now)[own]))
+        for a in self.attachments:  # own DOFs to t^{n+1}: their kinetic energy at t^n is then known
+            a.advance(dt, self.damping)
+        extra = [a.energies() for a in self.attachments]
         self._snapshot = _Snapshot(
-            time=t, external=self._local_external, damping=self._local_damping,
-            kinetic=0.5 * float(np.sum((self.mass * v_now * v_now)[own])),
-            internal=float(np.sum(self.state.internal_work)),
-            dissipated=float(np.sum(self.state.dissipated_energy)), q=q, reaction=reaction)
+            time=t, external=self._local_external + sum(e.external_work for e in extra),
+            damping=self._local_damping,
+            kinetic=0.5 * float(np.sum((self.mass * v_now * v_now)[own])) + sum(e.kinetic for e in extra),
+            internal=float(np.sum(self.state.internal_work)) + sum(e.internal_work for e in extra),
+            dissipated=float(np.sum(self.state.dissipated_energy)) + sum(e.dissipated for e in extra),
+            q=q, reaction=reaction)
         self._previous_external = external
         self._previous_q = q
         # leap-frog update
