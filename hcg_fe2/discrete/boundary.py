@@ -112,16 +112,49 @@ class RampRelease:
                 "release_time": self.release_time}
 
 
+@dataclass(frozen=True)
+class SmoothRamp:
+    """A value brought from 0 to ``value`` over ``ramp_time`` (s) with zero rate at both ends,
+    then held: u(t) = U (τ − sin(2πτ)/(2π)), τ = t/t_r — the usual quasi-static ramp of explicit
+    dynamics (no velocity jump at the start or at the hold)."""
+
+    value: float
+    ramp_time: float
+
+    def __post_init__(self):
+        if not math.isfinite(self.value):
+            raise InputError(f"value = {self.value!r} must be finite")
+        if not self.ramp_time > 0.0:
+            raise InputError(f"ramp_time = {self.ramp_time!r} must be > 0 s")
+
+    def value_at(self, t: float) -> float:
+        if t <= 0.0:
+            return 0.0
+        if t >= self.ramp_time:
+            return self.value
+        tau = t / self.ramp_time
+        return self.value * (tau - math.sin(2.0 * math.pi * tau) / (2.0 * math.pi))
+
+    def rate_at(self, t: float) -> float:
+        if not 0.0 < t < self.ramp_time:
+            return 0.0
+        return self.value / self.ramp_time * (1.0 - math.cos(2.0 * math.pi * t / self.ramp_time))
+
+    def describe(self) -> dict:
+        return {"type": "smooth_ramp", "value": self.value, "ramp_time": self.ramp_time}
+
+
 def make_history(spec) -> object:
     """Build a history from a number (constant) or a dict ``{"type": ..., ...}``."""
     if isinstance(spec, (int, float)):
         return Constant(float(spec))
     if not isinstance(spec, dict) or "type" not in spec:
         raise InputError(f"loading {spec!r} must be a number or a table with a 'type' "
-                         "(constant, velocity_ramp, ramp_release)")
+                         "(constant, velocity_ramp, ramp_release, smooth_ramp)")
     kind = spec["type"]
     args = {k: float(v) for k, v in spec.items() if k != "type"}
-    classes = {"constant": Constant, "velocity_ramp": VelocityRamp, "ramp_release": RampRelease}
+    classes = {"constant": Constant, "velocity_ramp": VelocityRamp, "ramp_release": RampRelease,
+               "smooth_ramp": SmoothRamp}
     if kind not in classes:
         raise InputError(f"loading type = {kind!r} is unknown; allowed: {', '.join(classes)}")
     try:

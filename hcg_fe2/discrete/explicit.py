@@ -101,8 +101,12 @@ class Attachment:
         """(n_local, 6) rank-local contributions to the Gershgorin row sums, or None."""
         return None
 
-    def stable_time_step(self) -> float:
-        """Stable step of the attachment's own DOFs alone, s (inf if it has none; collective)."""
+    def stable_time_step(self, dt_ldpm: float) -> float:
+        """Stable step of the attachment's own DOFs alone, s (inf if it has none; collective).
+
+        ``dt_ldpm`` is the Gershgorin bound of the LDPM nodes (attachment rows included), so an
+        attachment may scale its own inertia to stay above it and report the factor.
+        """
         return np.inf
 
     def add_forces(self, time: float, u: np.ndarray, theta: np.ndarray, out: np.ndarray) -> None:
@@ -231,8 +235,9 @@ class ExplicitSolver:
         else:
             best = (np.inf, -1, -1)
         best = min(self.comm.allgather(best))
+        dt_ldpm = best[0]
         for k, a in enumerate(self.attachments):
-            dt_a = a.stable_time_step()
+            dt_a = a.stable_time_step(dt_ldpm)
             if dt_a < best[0]:
                 best = (dt_a, -1 - k, -1)
         return _StableStep(dt_critical=best[0], node=best[1], dof=best[2])

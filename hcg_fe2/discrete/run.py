@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
-from hcg_fe2.errors import InputError
+from hcg_fe2.errors import InputError, require_positive
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +33,8 @@ SCHEMA = {
     "solver": {"duration": ANY, "time_step": ANY, "time_step_factor": ANY, "damping": ANY,
                "mass_scaling": ANY},
     "sets": ANY,  # {name: node-set table}, checked per set below
+    "reinforcement": ANY,  # checked by hcg_fe2.geometry.reinforcement
+    "plate": ANY,  # [[plate]] tables, checked by hcg_fe2.discrete.contact
     "bc": [{"set": ANY, **{k: ANY for k in DOF_KEYS}}],
     "load": [{"set": ANY, **{k: ANY for k in DOF_KEYS}}],
     "output": {"every": ANY, "fields_every": ANY, "checkpoint_every": ANY, "progress_every": ANY,
@@ -87,6 +89,14 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
         mix_from_config(g.get("mix", "benchmark"))
         make_shape(g.get("shape", "prism"), g.get("size"))
     _material(cfg)  # validates preset and fields
+    if "reinforcement" in cfg:
+        from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
+
+        table = cfg["reinforcement"]
+        bars_from_config({k: v for k, v in table.items() if k not in ("layer", "stirrups")})
+        steel_properties(table)
+        if "element_length" in table:
+            require_positive("reinforcement.element_length", table["element_length"], "mm")
     solver = cfg["solver"]
     if "duration" not in solver:
         raise InputError("missing solver.duration (s)")
@@ -150,8 +160,14 @@ def _load_specimen(cfg, comm):
     from hcg_fe2.geometry.specimen import generate_specimen
 
     g = spec["generate"]
-    return generate_specimen(mix_from_config(g.get("mix", "benchmark")), make_shape(g.get("shape", "prism"), g.get("size")),
-                             int(g.get("seed", 0)), surface_spacing=g.get("surface_spacing"))
+    shape = make_shape(g.get("shape", "prism"), g.get("size"))
+    bars = None
+    if cfg.get("reinforcement"):
+        from hcg_fe2.geometry.reinforcement import bars_from_config
+
+        bars = bars_from_config(cfg["reinforcement"], shape.bounds())
+    return generate_specimen(mix_from_config(g.get("mix", "benchmark")), shape, int(g.get("seed", 0)),
+                             surface_spacing=g.get("surface_spacing"), bars=bars)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -173,6 +189,9 @@ class DiscreteRun:
         self.specimen_info = comm.bcast(
             {"source": specimen.source, "seed": specimen.seed, **specimen.summary()} if comm.rank == 0 else None)
         self.part = distribute_specimen(specimen, comm)
+        from hcg_fe2.discrete.reinforcement import reinforcement_from_config
+
+        self.bars = reinforcement_from_config(cfg.get("reinforcement"), specimen, self.part, comm)
         del specimen
         self.sets = {name: make_node_set(self.part, name, s) for name, s in cfg["sets"].items()}
         prescriptions = [Prescription(self.sets[b["set"]], parse_dofs({k: v for k, v in b.items() if k != "set"},
@@ -180,11 +199,16 @@ class DiscreteRun:
         loads = [PointLoad(self.sets[b["set"]], parse_dofs({k: v for k, v in b.items() if k != "set"},
                                                            f"load {b['set']}")) for b in cfg.get("load", [])]
         dofs = DofTable(self.part, prescriptions, loads)
+        self.attachments = [] if self.bars is None else [self.bars]
+        if cfg.get("plate"):
+            from hcg_fe2.discrete.contact import plate_attachments
+
+            self.attachments += plate_attachments(cfg["plate"], self.part)
         solver = cfg["solver"]
         self.solver = ExplicitSolver(
             self.part, self.material, dofs, self.sets, time_step=solver.get("time_step"),
             time_step_factor=float(solver.get("time_step_factor", 0.9)), damping=float(solver.get("damping", 0.0)),
-            density_scaling=float(solver.get("mass_scaling", 1.0)))
+            density_scaling=float(solver.get("mass_scaling", 1.0)), attachments=self.attachments)
         self.setup_time = time.perf_counter() - t0
         self.duration = float(solver["duration"])
         self.n_steps = int(np.ceil(self.duration / self.solver.dt - 1e-9))
@@ -197,6 +221,8 @@ class DiscreteRun:
         for name in self.sets:
             self.columns += [f"{name}.{k}" + ("_mm" if k[0] == "u" else "_rad") for k in DOF_KEYS]
             self.columns += [f"{name}.{k}" for k in ("Fx_N", "Fy_N", "Fz_N", "Mx_Nmm", "My_Nmm", "Mz_Nmm")]
+        self.attachment_columns = [k for a in self.attachments for k in a.history()]
+        self.columns += self.attachment_columns
         self.columns += ["external_work_Nmm", "internal_work_Nmm", "kinetic_energy_Nmm", "damping_work_Nmm",
                          "dissipated_energy_Nmm", "energy_error"]
         self.rows: list = []
@@ -207,6 +233,8 @@ class DiscreteRun:
         row = [s.report_time]
         for name in self.sets:
             row += list(s.set_displacement(name)) + list(s.set_reactions(name))
+        for a in self.attachments:
+            row += list(a.history().values())
         e = s.energies()
         row += [e.external_work, e.internal_work, e.kinetic, e.damping_work, e.dissipated, e.balance_error]
         self.rows.append(row)
@@ -251,6 +279,7 @@ class DiscreteRun:
                                         s._snapshot.damping, s._snapshot.kinetic, s._snapshot.internal,
                                         s._snapshot.dissipated]), op=MPI.SUM)
         gathered = comm.gather((part.node_original[own], nodes, part.facets.global_row, facets), root=0)
+        attached = [a.checkpoint() for a in self.attachments]  # collective
         if comm.rank == 0:
             ids = np.concatenate([g[0] for g in gathered])
             rows = np.concatenate([g[2] for g in gathered])
@@ -265,6 +294,8 @@ class DiscreteRun:
                 arr = np.zeros((12 * part.n_tets_global,) + first.shape[1:])
                 arr[rows] = np.concatenate([g[3][name] for g in gathered])
                 out[f"facet_{name}"] = arr
+            for k, arrays in enumerate(attached):
+                out.update({f"attachment{k}_{name}": value for name, value in arrays.items()})
             out["sums"] = sums
             out["scalars"] = np.array([s.time, s.step_count, s.dt, s._snapshot.time])
             d = self._checkpoint_dir()
@@ -301,6 +332,9 @@ class DiscreteRun:
                 setattr(s, name, values.copy())
         for name in self._STATE_FIELDS:
             np.copyto(getattr(s.state, name), z[f"facet_{name}"][rows])
+        for k, a in enumerate(self.attachments):
+            prefix = f"attachment{k}_"
+            a.restore({name[len(prefix):]: z[name] for name in z.files if name.startswith(prefix)})
         sums = z["sums"] if self.comm.rank == 0 else np.zeros(7)
         s.time, s.step_count = float(sc[0]), int(sc[1])
         s._local_external, s._local_damping = float(sums[0]), float(sums[1])
@@ -338,9 +372,10 @@ class DiscreteRun:
             self._xdmf.write_function(self._t3, s.report_time)
         if self.cfg.get("output", {}).get("facets", True):
             self._write_facets()
+        if self.bars is not None:
+            self._write_steel()
 
     def _write_facets(self) -> None:
-        from hcg_fe2.io.atomic import atomic_open
         from hcg_fe2.io.vtk import write_facets_vtu
 
         s, f = self.solver, self.part.facets
@@ -365,11 +400,18 @@ class DiscreteRun:
         write_facets_vtu(d / name, cat[0], {"crack_opening_mm": cat[1], "damage": cat[2], "stress_MPa": cat[3],
                                             "dissipated_energy_Nmm": cat[4]})
         self._facet_frames.append((s.report_time, f"facets/{name}"))
-        with atomic_open(self.outdir / "facets.pvd", "w") as fh:
-            fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
-            for t, fn in self._facet_frames:
-                fh.write(f'<DataSet timestep="{t:.9e}" file="{fn}"/>\n')
-            fh.write("</Collection>\n</VTKFile>\n")
+        _write_pvd(self.outdir / "facets.pvd", self._facet_frames)
+
+    def _write_steel(self) -> None:
+        if self.comm.rank != 0:
+            return
+        frames = self.__dict__.setdefault("_steel_frames", [])
+        d = self.outdir / "steel"
+        d.mkdir(parents=True, exist_ok=True)
+        name = f"steel_{len(frames):05d}.vtu"
+        self.bars.write_vtu(d / name)
+        frames.append((self.solver.report_time, f"steel/{name}"))
+        _write_pvd(self.outdir / "steel.pvd", frames)
 
     def close_fields(self) -> None:
         if getattr(self, "_xdmf", None) is not None:
@@ -465,6 +507,17 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
     err = r.rows[-1][-1] if r.rows else 0.0
     return RunSummary(outdir=outdir, steps=s.step_count, time=s.time, time_step=s.dt, wall_time=wall,
                       energy_error=err, history_rows=len(r.rows))
+
+
+def _write_pvd(path: Path, frames) -> None:
+    """ParaView collection of (time, relative file) frames, written atomically."""
+    from hcg_fe2.io.atomic import atomic_open
+
+    with atomic_open(path, "w") as fh:
+        fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
+        for t, fn in frames:
+            fh.write(f'<DataSet timestep="{t:.9e}" file="{fn}"/>\n')
+        fh.write("</Collection>\n</VTKFile>\n")
 
 
 def read_history(path) -> dict:

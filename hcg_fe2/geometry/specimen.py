@@ -151,7 +151,7 @@ def tessellate_specimen(nodes, diameters, tets, min_diameter, density, **kwargs)
                     min_diameter=float(min_diameter), density=float(density), timings=timings, **kwargs)
 
 
-def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = None) -> Specimen:
+def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = None, bars=None) -> Specimen:
     """Generate a specimen: surface nodes (gmsh), Fuller particles, placement, Delaunay, facets.
 
     Args:
@@ -159,6 +159,9 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
         shape: a shape from ``hcg_fe2.geometry.shapes``.
         seed: seed of ``numpy.random.default_rng`` (recorded in the specimen), integer ≥ 0.
         surface_spacing: target surface-node spacing, mm, in [d0, 2·d0]; default 1.5·d0.
+        bars: optional steel bars (``hcg_fe2.geometry.reinforcement.Bar``) that the aggregates
+            keep clear of (gap 0.2·d0 between particle and bar surfaces); their volume is taken
+            out of the concrete volume that sets the aggregate content.
 
     Raises:
         InputError: bad seed, spacing outside [d0, 2·d0], or a specimen too small for the mix
@@ -182,9 +185,18 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
     t0 = time.perf_counter()
     surface = build_surface_mesh(shape, spacing)
     t1 = time.perf_counter()
-    target = mix.simulated_particle_volume(shape.volume())
+    steel_volume = sum(b.area * b.length for b in bars) if bars else 0.0
+    target = mix.simulated_particle_volume(shape.volume() - steel_volume)
     diameters = sample_fuller_diameters(mix, target, rng)
-    placement = place_particles(diameters, shape, surface.nodes, d0, rng)
+    obstacles = None
+    if bars:
+        from hcg_fe2.geometry.reinforcement import discretize
+        from hcg_fe2.ldpm.placement import obstacle_sample_spacing
+
+        gap = 0.2 * d0
+        spacing_o = obstacle_sample_spacing(0.5 * d0, 0.5 * min(b.diameter for b in bars), gap)
+        obstacles = discretize(bars, 1e9).sample_points(spacing_o)
+    placement = place_particles(diameters, shape, surface.nodes, d0, rng, obstacles=obstacles)
     t2 = time.perf_counter()
     tets = tetrahedralize(shape, surface, placement.centres, spacing)
     t3 = time.perf_counter()

@@ -11,7 +11,8 @@ Rules for a candidate centre x of a particle of radius r = d/2 (d0 = minimum dia
 * overlap: ``|x - x_j| >= r + r_j + gap_factor·d0`` for every placed particle j
   (minimum-image distance in the periodic cube);
 * surface: ``|x - s| >= r + surface_clearance_factor·d0`` for every surface node s;
-* inside: ``signed_distance(shape, x) <= -r`` (the whole sphere lies inside the shape).
+* inside: ``signed_distance(shape, x) <= -r`` (the whole sphere lies inside the shape);
+* obstacles (steel bars, sampled as points o with radius ρ_o): ``|x - o| >= r + ρ_o + gap_o``.
 
 Candidates are uniform in the bounding box shrunk by r (spheres not inside that box cannot be
 inside the shape, so the accepted distribution is the same as for the full box), or uniform in
@@ -134,7 +135,8 @@ def _clear_of_particles(x, y, z, r, gap, centres, radii, head, nxt, cx, cy, cz, 
 
 @numba.njit(cache=True)
 def _place_in_shape(radii, centres, start, attempts_current, candidates, code, params, lo, hi, gap,
-                    clearance, nodes, s_head, s_next, p_head, p_next, h, n, max_attempts):
+                    clearance, nodes, s_head, s_next, p_head, p_next, h, n, max_attempts,
+                    o_points, o_radii, o_gap, o_head, o_next):
     """Place particles ``start, start+1, ...`` consuming the uniform candidates (k, 3) in order.
 
     Modifies ``centres``, ``p_head`` and ``p_next`` in place. Returns ``(next particle, candidates
@@ -161,6 +163,8 @@ def _place_in_shape(radii, centres, start, attempts_current, candidates, code, p
             ok = _clear_of_nodes(x, y, z, r + clearance, nodes, s_head, s_next, cx, cy, cz, n)
             if ok:
                 ok = _clear_of_particles(x, y, z, r, gap, centres, radii, p_head, p_next, cx, cy, cz, n)
+            if ok and o_points.shape[0] > 0:
+                ok = _clear_of_particles(x, y, z, r, o_gap, o_points, o_radii, o_head, o_next, cx, cy, cz, n)
             if ok:
                 centres[i, 0] = x
                 centres[i, 1] = y
@@ -321,7 +325,7 @@ def _grid(span: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def place_particles(diameters, shape, surface_nodes, d0, rng, *, gap_factor=0.2, surface_clearance_factor=0.55,
-                    max_attempts_per_particle=100_000) -> PlacementResult:
+                    max_attempts_per_particle=100_000, obstacles=None, obstacle_gap=None) -> PlacementResult:
     """Place spheres in ``shape`` by try-and-reject, largest first (ldpm.md §1.5).
 
     Args:
@@ -334,6 +338,9 @@ def place_particles(diameters, shape, surface_nodes, d0, rng, *, gap_factor=0.2,
         surface_clearance_factor: extra clearance to surface nodes / d0 (WB: 0.55, i.e. a
             fictitious surface-node diameter 1.1·d0).
         max_attempts_per_particle: candidates tried for one particle before giving up.
+        obstacles: optional ``(points (m, 3), radii (m,))`` that particles keep clear of (bars
+            sampled densely enough, see :func:`obstacle_sample_spacing`), mm.
+        obstacle_gap: surface gap between a particle and an obstacle, mm (default the particle gap).
 
     Returns:
         :class:`PlacementResult` with centres (n, 3) in placement order.
@@ -367,9 +374,19 @@ def place_particles(diameters, shape, surface_nodes, d0, rng, *, gap_factor=0.2,
     gap = gap_factor * d0
     clearance = clear_f * d0
     radii = 0.5 * d
-    reach = max(2.0 * radii[0] + gap, radii[0] + clearance)
+    if obstacles is None:
+        o_pts, o_rad = np.zeros((0, 3)), np.zeros(0)
+    else:
+        o_pts = np.ascontiguousarray(obstacles[0], dtype=np.float64).reshape(-1, 3)
+        o_rad = np.ascontiguousarray(obstacles[1], dtype=np.float64).reshape(-1)
+        if o_rad.shape[0] != o_pts.shape[0] or not (np.all(np.isfinite(o_pts)) and np.all(o_rad >= 0.0)):
+            raise InputError("obstacles must be finite points (m, 3) with radii (m,) >= 0 (mm)")
+    o_gap = gap if obstacle_gap is None else require_range("obstacle_gap", obstacle_gap, 0.0, math.inf, unit="mm")
+    reach = max(2.0 * radii[0] + gap, radii[0] + clearance,
+                radii[0] + (float(o_rad.max()) if o_rad.size else 0.0) + o_gap)
     n, h = _grid(span, reach)
     s_head, s_next = _build_cell_list(nodes, lo, h, n)
+    o_head, o_next = _build_cell_list(o_pts, lo, h, n)
     p_head = np.full(int(np.prod(n)), -1, np.int64)
     p_next = np.full(d.size, -1, np.int64)
     centres = np.zeros((d.size, 3))
@@ -379,13 +396,24 @@ def place_particles(diameters, shape, surface_nodes, d0, rng, *, gap_factor=0.2,
         cand = rng.random((batch, 3))
         i_new, used, status, att = _place_in_shape(radii, centres, i, att, cand, code, params, lo, hi, gap,
                                                    clearance, nodes, s_head, s_next, p_head, p_next, h, n,
-                                                   max_att)
+                                                   max_att, o_pts, o_rad, o_gap, o_head, o_next)
         attempts += int(used)
         placed_in_call = i_new - i
         i = int(i_new)
         if status == 1:
             raise _failure(i, d, attempts, max_att, f"the {getattr(shape, 'kind', 'shape')}", shape.volume())
     return PlacementResult(centres, d, target, target, attempts, time.perf_counter() - t0)
+
+
+def obstacle_sample_spacing(min_particle_radius: float, min_obstacle_radius: float, gap: float) -> float:
+    """Largest spacing of points along a bar that still keeps every particle off the bar.
+
+    A particle kept ``D = r + ρ + g`` from two sample points a spacing s apart can come as close
+    as ``sqrt(D² − s²/4)`` to the bar axis between them; requiring that to be ≥ r + ρ gives
+    s ≤ 2·sqrt(g·(2(r + ρ) + g)), smallest for the smallest particle and bar.
+    """
+    rr = min_particle_radius + min_obstacle_radius
+    return 2.0 * math.sqrt(max(gap, 0.0) * (2.0 * rr + gap)) if gap > 0.0 else 0.25 * rr
 
 
 def place_particles_periodic(diameters, box_length, d0, rng, *, gap_factor=0.2,
