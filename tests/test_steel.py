@@ -115,13 +115,12 @@ def uniaxial_expected(m, path):
 def test_bar_alone_tension_compression_cycle_exact(hardening):
     m = SteelMaterial(hardening_modulus=hardening)
     length = 120.0
-    el, x = straight_bar(1, length)
+    el, _ = straight_bar(1, length, material=m)
     e1v = el.frame[0, 0]
     a = SEC.area
     ey = m.yield_strain
-    el = BarElements.from_nodes(x, np.array([[0, 1]]), SEC, m)
     path = {"e1": 3.0 * ey, "e2": -4.0 * ey, "e3": 5.0 * ey}
-    leg1, leg2, leg3, alphas, corners = uniaxial_expected(m, path)
+    leg1, leg2, leg3, alphas, _ = uniaxial_expected(m, path)
     legs = [(np.linspace(0.0, path["e1"], 37)[1:], leg1),
             (np.linspace(path["e1"], path["e2"], 53)[1:], leg2),
             (np.linspace(path["e2"], path["e3"], 61)[1:], leg3)]
@@ -325,7 +324,7 @@ def test_pure_bending_first_yield_and_plastic_moment():
     m = SteelMaterial(hardening_modulus=0.0)
     length = 50.0
     el, _ = straight_bar(1, length, material=m)
-    e1v, e2v, e3v = el.frame[0]
+    _, e2v, e3v = el.frame[0]
     y = SEC.fibre_y
     i3 = SEC.inertia_3
     y_max = np.abs(y).max()
