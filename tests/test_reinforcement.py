@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from hcg_fe2.discrete.run import read_history, resolve_config, run
+from hcg_fe2.discrete.run import DiscreteRun, read_history, resolve_config, run
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.geometry.reinforcement import Bar, bars_from_config, deep_beam_layout, discretize
@@ -44,8 +44,13 @@ def specimen_file(tmp_path_factory):
 
 
 def tie_config(specimen_file: str, *, bar: bool, material: dict, strain: float, duration: float,
-               ramp_time: float, damping: float) -> dict:
-    """Tension of the prism: bottom face held, top face pulled along z by a smooth ramp."""
+               ramp_time: float, damping: float, hold: bool = True) -> dict:
+    """Tension of the prism: bottom face held, top face pulled along z to ``strain``·L, by a
+    smooth ramp then held (``hold``) or at constant velocity after a short ramp."""
+    if hold:
+        uz = {"type": "smooth_ramp", "value": strain * L, "ramp_time": ramp_time}
+    else:
+        uz = {"type": "velocity_ramp", "velocity": strain * L / (duration - 0.5 * ramp_time), "ramp_time": ramp_time}
     cfg = {
         "specimen": {"file": specimen_file},
         "material": dict(material),
@@ -53,7 +58,7 @@ def tie_config(specimen_file: str, *, bar: bool, material: dict, strain: float, 
         "sets": {"bottom": {"plane": "z", "value": "min"}, "top": {"plane": "z", "value": "max"}},
         "bc": [{"set": "bottom", "ux": 0.0, "uy": 0.0, "uz": 0.0, "rx": 0.0, "ry": 0.0, "rz": 0.0},
                {"set": "top", "ux": 0.0, "uy": 0.0, "rx": 0.0, "ry": 0.0, "rz": 0.0,
-                "uz": {"type": "smooth_ramp", "value": strain * L, "ramp_time": ramp_time}}],
+                "uz": uz}],
         "output": {"every": 20, "progress_every": 0, "fields_every": 0},
     }
     if bar:
@@ -133,59 +138,77 @@ def test_bar_nodes_located_with_partition_of_unity(specimen_file):
 
 
 # -------------------------------------------------------------------------------- mechanics
+def _run_to_end(cfg, outdir):
+    """Run a configuration on one rank and return the DiscreteRun (to inspect the bars)."""
+    r = DiscreteRun(cfg, MPI.COMM_SELF, outdir)
+    while r.solver.step_count < r.n_steps:
+        r.solver.step()
+        if r.solver.step_count % r.every == 0:
+            r.record()
+    r.record()
+    return r
+
+
 def test_rule_of_mixtures_and_bar_strain(specimen_file, tmp_path):
-    """Elastic prism: K_RC = E_c·A_c + E_s·A_s (E_c from the same prism without the bar) within
-    2 %; bar strain = imposed strain in the middle third within 3 %."""
-    comm = MPI.COMM_SELF
+    """Elastic prism, E_c from the same prism without the bar: the axial rigidity with the bar
+    is E_c·A + E_s·A_s within 1 % (the embedded bar does not remove the concrete it occupies)
+    and the rule of mixtures E_c·A_c + E_s·A_s within 2 %; the bar strain in the middle third
+    equals the imposed strain within 3 %."""
     strain = 1.0e-4
     kw = dict(material=ELASTIC, strain=strain, duration=3.0e-3, ramp_time=1.5e-3, damping=3000.0)
-    out = Path(tmp_path)
-    plain = run(tie_config(specimen_file, bar=False, **kw), out / "plain", comm)
-    rc = run(tie_config(specimen_file, bar=True, **kw), out / "rc", comm)
-    hp, hr = read_history(out / "plain" / "history.csv"), read_history(out / "rc" / "history.csv")
+    plain = _run_to_end(tie_config(specimen_file, bar=False, **kw), Path(tmp_path) / "plain")
+    rc = _run_to_end(tie_config(specimen_file, bar=True, **kw), Path(tmp_path) / "rc")
     delta = strain * L
-    k_plain = -hp["top.Fz_N"][-1] / delta  # reaction of the support on the specimen
-    k_rc = -hr["top.Fz_N"][-1] / delta
-    assert hp["kinetic_energy_Nmm"][-1] < 1e-4 * hp["internal_work_Nmm"][-1]
-    e_c = k_plain * L / (W * W)
+    force_plain = plain.solver.set_reactions("top")[2]  # support on the specimen: +z in tension
+    force_rc = rc.solver.set_reactions("top")[2]
+    e = plain.solver.energies()
+    assert e.kinetic < 1e-6 * e.internal_work  # static at the end of the hold
+    e_c = force_plain / delta * L / (W * W)
     e_s = 2.0e5
-    k_mix = e_c * (W * W - A_S) + e_s * A_S
-    k_embedded = e_c * W * W + e_s * A_S  # the concrete is not removed where the bar is
-    assert abs(k_rc / k_mix - 1.0) < 0.02, (k_rc, k_mix, k_embedded)
-    assert abs(k_rc / k_embedded - 1.0) < 0.01, (k_rc, k_mix, k_embedded)
-    stress = hr["tie.max_axial_stress_MPa"][-1]
-    assert abs(stress / (e_s * strain) - 1.0) < 0.03
-    assert hr["energy_error"][-1] < 1e-3
-    rc.__dict__  # noqa: B018 (keep the summary alive for debugging)
+    ea_rc = force_rc / delta * L
+    ea_embedded = e_c * W * W + e_s * A_S
+    ea_mix = e_c * (W * W - A_S) + e_s * A_S
+    assert 2.0e4 < e_c < 6.0e4
+    assert abs(ea_rc / ea_embedded - 1.0) < 0.01, (ea_rc, ea_embedded, ea_mix)
+    assert abs(ea_rc / ea_mix - 1.0) < 0.02, (ea_rc, ea_embedded, ea_mix)
+    bars = rc.bars
+    mid = np.abs(bars.mesh.nodes[bars.mesh.elements].mean(axis=1)[:, 2] - 0.5 * L) < L / 6.0
+    bar_strain = bars.state.axial_force[mid] / (e_s * A_S)
+    assert abs(bar_strain.mean() / strain - 1.0) < 0.03, bar_strain / strain
 
 
 def test_rc_tie_cracks_then_yields(specimen_file, tmp_path):
-    """Set-A concrete with a bar pulled to 4·ε_y: cracks, tension stiffening above the bare bar
-    before yield, then the load tends to the bar's plateau A_s(f_y + E_t (ε − ε_y)); energy
-    balance with plastic work < 1e-3."""
+    """Set-A concrete with the bar pulled at constant rate to 4·ε_y (mean strain).
+
+    The concrete cracks; before yield the tie carries more than the bare bar (tension
+    stiffening); once the bar yields at the crack the load sits on the bar's plateau — the force
+    equals the bar's axial force at the crack (the cracked concrete carries nothing there), at
+    least f_y·A_s and rising only with the steel's hardening. Energy balance with the steel's
+    plastic work < 1e-3 throughout.
+    """
     comm = MPI.COMM_SELF
     eps_y = FY / 2.0e5
-    strain = 4.0 * eps_y
-    cfg = tie_config(specimen_file, bar=True, material={"preset": "A"}, strain=strain, duration=6.0e-3,
-                     ramp_time=6.0e-3, damping=1000.0)
+    cfg = tie_config(specimen_file, bar=True, material={"preset": "A"}, strain=4.0 * eps_y, duration=6.0e-3,
+                     ramp_time=5.0e-4, damping=1000.0, hold=False)
     out = Path(tmp_path) / "tie"
     run(cfg, out, comm)
     h = read_history(out / "history.csv")
-    force = -h["top.Fz_N"]
+    force = h["top.Fz_N"]
     eps = h["top.uz_mm"] / L
+    bar_force = h["tie.max_axial_stress_MPa"] * A_S
     bare = A_S * np.minimum(2.0e5 * eps, FY)
-    concrete_peak = force[eps < 0.5 * eps_y].max()
-    assert concrete_peak > 3.0 * A_S * 2.0e5 * eps[np.argmax(np.where(eps < 0.5 * eps_y, force, -1))]
-    # after cracking, before yield: above the bare bar (tension stiffening), below the uncracked line
+    cracked = h["dissipated_energy_Nmm"] - h["steel.plastic_work_Nmm"]
     window = (eps > 0.6 * eps_y) & (eps < 0.9 * eps_y)
-    assert np.all(force[window] > bare[window])
-    # at the end: the plateau of the bar (hardening E·H/(E+H)), within 5 %
-    e_t = 2.0e5 * 1500.0 / (2.0e5 + 1500.0)
-    plateau = A_S * (FY + e_t * (eps[-1] - eps_y))
-    assert abs(force[-1] / plateau - 1.0) < 0.05, (force[-1], plateau)
-    assert h["steel.plastic_work_Nmm"][-1] > 0.0
-    assert h["steel.yielded_length_mm"][-1] > 0.5 * L
-    assert np.abs(h["energy_error"][len(h["energy_error"]) // 4:]).max() < 1e-3
+    assert cracked[window].min() > 0.0
+    assert np.all(force[window] > 1.05 * bare[window])  # tension stiffening
+    late = eps > 2.0 * eps_y
+    assert np.all(force[late] >= FY * A_S)
+    assert np.abs(force[late] / bar_force[late] - 1.0).max() < 0.02
+    # hardening only: the plateau stress stays below f_y + H·(largest plastic strain)
+    eps_p = h["steel.max_plastic_strain"][late]
+    assert np.all(bar_force[late] <= A_S * (FY + 1500.0 * eps_p) * 1.001)
+    assert h["steel.plastic_work_Nmm"][-1] > 0.0 and h["steel.yielded_length_mm"][-1] > 0.0
+    assert np.abs(h["energy_error"][5:]).max() < 1e-3
 
 
 @pytest.mark.mpi

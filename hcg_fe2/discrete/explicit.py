@@ -287,7 +287,11 @@ class ExplicitSolver:
         self._local_external += float(np.sum((0.5 * (self._previous_external + external)
                                               * (q - self._previous_q))[own]))
         if self.damping > 0.0:
-            self._local_damping += self.damping * dt * float(np.sum((self.mass * v_now * v_now)[own]))
+            # the scheme's damping impulse is c·M·v^{n−½}·Δt; its work against v^n closes the
+            # discrete balance ½M(|v^{n+½}|² − |v^{n−½}|²) = Δt (f·v^n − c M v^{n−½}·v^n)
+            # (prescribed DOFs take no damping force: their velocity is imposed)
+            work = np.where(p, 0.0, self.mass * self.velocity * v_now)
+            self._local_damping += self.damping * dt * float(np.sum(work[own]))
         for a in self.attachments:  # own DOFs to t^{n+1}: their kinetic energy at t^n is then known
             a.advance(dt, self.damping)
         extra = [a.energies() for a in self.attachments]

@@ -35,7 +35,7 @@ from hcg_fe2.ldpm.steel import (BarElements, FibreSection, SteelMaterial, SteelS
 
 log = logging.getLogger(__name__)
 
-_STATE_FIELDS = ("fibre_stress", "fibre_plastic_strain", "fibre_hardening", "axial_force", "moments",
+_STATE_FIELDS = ("strain", "fibre_stress", "fibre_plastic_strain", "fibre_hardening", "axial_force", "moments",
                  "shear_force", "internal_work", "plastic_work")
 
 
@@ -193,7 +193,7 @@ class EmbeddedBars(Attachment):
         mid = 0.5 * (self.omega + omega_new)
         self._kinetic = 0.5 * float(np.sum(self.inertia * mid * mid))
         if damping > 0.0:
-            self._damping_work += damping * dt * float(np.sum(self.inertia * mid * mid))
+            self._damping_work += damping * dt * float(np.sum(self.inertia * self.omega * mid))
         self.omega = omega_new
         self.theta_bar = self.theta_bar + dt * omega_new
 
