@@ -66,7 +66,7 @@ def run(outdir: Path, seed: int, quick: bool = False) -> dict:
               f"placed/target = {s['placed_particle_volume_mm3'] / s['target_particle_volume_mm3']:.5f}, "
               f"|ΣV_f − V|/V = {s['sum_facet_volume_rel_error']:.1e}, {wall:.2f} s")
     t0 = time.perf_counter()
-    rve = generate_periodic_rve(mix, 40.0 if quick else 60.0, seed)
+    rve = generate_periodic_rve(mix, 48.0 if quick else 60.0, seed)
     wall = time.perf_counter() - t0
     save_specimen(rve, outdir / "periodic_rve.h5")
     s = rve.summary()

@@ -226,3 +226,25 @@ def test_degenerate_lattice_tiles_exactly_or_is_refused():
     dt = periodic_delaunay(y, 12.0)
     vol = tet_volumes(dt.tet_points.reshape(-1, 3), np.arange(4 * dt.tets.shape[0]).reshape(-1, 4))
     assert abs(np.sum(vol) - 12.0**3) <= 1e-12 * 12.0**3
+
+
+# ----------------------------------------------------------------------------- hcg-fe2 info
+def test_info_of_a_saved_rve_reports_the_unwrapped_longest_edge(rve, tmp_path, capsys):
+    """``hcg-fe2 info`` of a periodic RVE file: valid JSON (no NaN), the longest edge of the
+    image-shifted tetrahedra (= the Delaunay's value, < L/2) and a null image-layer margin."""
+    import json
+
+    from hcg_fe2.cli import main
+    from hcg_fe2.io.hdf5 import save_specimen
+
+    path = save_specimen(rve, tmp_path / "rve.h5")
+    assert main(["info", str(path)]) in (0, None)
+
+    def no_nan(token):
+        raise AssertionError(f"info printed {token}")
+
+    s = json.loads(capsys.readouterr().out, parse_constant=no_nan)
+    assert np.isfinite(rve.max_edge_length)
+    assert abs(s["max_edge_length_mm"] - rve.max_edge_length) <= 1e-12 * L
+    assert 0.0 < s["max_edge_length_mm"] < 0.5 * L
+    assert s["margin_mm"] is None

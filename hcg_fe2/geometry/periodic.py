@@ -159,6 +159,20 @@ class PeriodicRVE:
         a, b = self.facets.node_a, self.facets.node_b
         return self.nodes[b] + L * self.facet_shift_b - self.nodes[a] - L * self.facet_shift_a
 
+    def longest_edge(self) -> float:
+        """Longest tetrahedron edge, mm, measured between the unwrapped (image-shifted) vertices.
+
+        Uses the value of the Delaunay run when known; an RVE read from a file recomputes it from
+        ``tet_points()`` (the same edges, so the same number).
+        """
+        if np.isfinite(self.max_edge_length):
+            return float(self.max_edge_length)
+        if self.n_tets == 0:
+            return 0.0
+        p = self.tet_points()
+        edges = p[:, _EDGES[:, 1]] - p[:, _EDGES[:, 0]]
+        return float(np.sqrt(np.max(np.einsum("tei,tei->te", edges, edges))))
+
     def summary(self) -> dict:
         """Counts and volumes a user wants to see after generation."""
         return {
@@ -173,8 +187,10 @@ class PeriodicRVE:
             "particle_volume_fraction": self.placed_particle_volume / self.volume,
             "tet_volume_mm3": float(np.sum(self.facets.volume_signed)),
             "cell_volume_mm3": float(np.sum(self.cells.volume_signed)),
-            "max_edge_length_mm": float(self.max_edge_length),
-            "margin_mm": float(self.margin),
+            "max_edge_length_mm": self.longest_edge(),
+            # the image-layer thickness is a detail of the Delaunay run, not stored in the HDF5
+            # file: null (not NaN, which is not JSON) for an RVE read back from a file
+            "margin_mm": float(self.margin) if np.isfinite(self.margin) else None,
             "removed_degenerate_tets": int(self.n_removed_tets),
             "seed": self.seed,
         }
