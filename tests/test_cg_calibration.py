@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""HCG calibration (coarse_graining.md §2–5).
+"""HCG calibration (docs/hcg_calibration.md).
 
 The identity check: with n = 1 and the CG realizations equal to the FS ones, the CG problem is
 the FS problem, Φ(p_FS) = 0 exactly, and the optimizer started from perturbed facet parameters
@@ -51,7 +51,8 @@ def test_targets_round_trip_hdf5(targets, tmp_path):
 
 
 def test_rve_below_critical_size_passes_and_snap_back_is_refused(targets):
-    """§4 rule 3: L < l_cr. Set A (ℓt = 500 mm) at L = 60 mm softens smoothly, and its l_ch
+    """docs/hcg_calibration.md, 'Size rules', rule 3: L < l_cr. Set A (ℓt = 500 mm) at L = 60 mm
+    softens smoothly, and its l_ch
     lower bound exceeds L; with ℓt = 10 mm the same RVE snaps back and is refused."""
     bound = characteristic_length_bound(targets.responses[0], 60.0)
     print(f"set A, L = 60 mm: l_ch ≥ {bound:.1f} mm")

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Coarse-grained mixes (coarse_graining.md §1, §3): d0 and da enlarged by n, same mix otherwise.
+"""Coarse-grained mixes (docs/hcg_calibration.md, 'Coarse-grained mix'): d0 and da enlarged by n,
+same mix otherwise.
 
 Facts checked: the simulated aggregate fraction is unchanged, the particle count of a periodic
 RVE drops by about n³, and the homogenized elastic response is practically independent of the

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Tests of hcg_fe2.ldpm.material and hcg_fe2.ldpm.facet_law: facts of the LDPM facet law
-(ldpm.md §5, §7.3 suggested tests iii–v), kernel = pure-Python twin on random paths that visit
+(docs/facet_law.md: single-facet tension with its energy check, shear, hydrostatic compression),
+kernel = pure-Python twin on random paths that visit
 every branch, consistent tangent = central finite differences, material validation/presets."""
 from __future__ import annotations
 
@@ -59,7 +60,8 @@ def normal_path(values):
 
 
 def tension_envelope(m, eps, ell):
-    """Pure-tension boundary σt exp(−Ht⟨ε − ε0⟩/σt) for ℓ < χ ℓt (ldpm.md §5.1)."""
+    """Pure-tension boundary σt exp(−Ht⟨ε − ε0⟩/σt) for ℓ < χ ℓt (docs/facet_law.md, 'Fracture
+    (tension and shear)')."""
     e0 = m.normal_modulus
     st = m.tensile_strength
     ht = 2.0 * e0 / (m.tensile_characteristic_length / ell - 1.0)
@@ -67,7 +69,7 @@ def tension_envelope(m, eps, ell):
 
 
 # ----------------------------------------------------------------------------------------------
-# pure tension (§5.1, §7.3 iii)
+# pure tension (docs/facet_law.md, 'Fracture (tension and shear)', energy check)
 # ----------------------------------------------------------------------------------------------
 
 def test_pure_tension_peak_envelope_and_fracture_energy():
@@ -125,7 +127,7 @@ def test_long_edge_guard_reduces_strength_and_keeps_fracture_energy():
 
 def test_tension_unloading_reloading_slope_e0_kt0():
     """kt = 0: unloading and reloading are incremental with slope E0 in effective quantities
-    (§5.1 step 6) — not secant to the origin: after unloading to σ = 0 at ε_b the reloading
+    ('Fracture (tension and shear)', step 6) — not secant to the origin: after unloading to σ = 0 at ε_b the reloading
     restarts with slope E0 from ε_b, is capped by σ_bt(ε_max), then follows the envelope."""
     m = SET_A
     e0 = m.normal_modulus
@@ -181,7 +183,8 @@ def test_tension_unloading_kt1_removes_boundary_below_transition():
 
 
 def test_proportional_peak_lies_on_parabola():
-    """σ0(ω) of the kernel = printed §5.1 formula; the peak point is on σT²/σs² + σN/σt = 1."""
+    """σ0(ω) of the kernel = the formula of docs/facet_law.md, 'Fracture (tension and shear)'; the
+    peak point is on σT²/σs² + σN/σt = 1."""
     m = SET_A
     e0, alpha = m.normal_modulus, m.shear_normal_coupling
     st, ss = m.tensile_strength, m.shear_strength
@@ -203,7 +206,7 @@ def test_proportional_peak_lies_on_parabola():
 
 
 # ----------------------------------------------------------------------------------------------
-# pure shear (§5.1 step 2 consequence, §7.3 iv)
+# pure shear (docs/facet_law.md, 'Fracture (tension and shear)', step 2: perfectly plastic)
 # ----------------------------------------------------------------------------------------------
 
 def test_pure_shear_under_tiny_tension_is_perfectly_plastic():
@@ -231,7 +234,7 @@ def test_pure_shear_under_tiny_tension_is_perfectly_plastic():
 
 
 # ----------------------------------------------------------------------------------------------
-# compression (§5.2, §7.3 v)
+# compression (docs/facet_law.md, 'Pore collapse (compression)')
 # ----------------------------------------------------------------------------------------------
 
 def test_hydrostatic_compression_plateau_hardening_rehardening():
@@ -321,7 +324,7 @@ def test_compression_unloading_slope_densification(ed_ratio):
 
 
 # ----------------------------------------------------------------------------------------------
-# friction (§5.3): current σ_N in σ_bs
+# friction (docs/facet_law.md, 'Friction (shear under compression)'): current σ_N in σ_bs
 # ----------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("mu_inf", [0.0, 0.1])

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Tests of the gmsh surface triangulation and constrained tetrahedralization (spec §1.4, §1.6)."""
+"""Tests of the gmsh surface triangulation and constrained tetrahedralization
+(docs/ldpm_geometry.md, 'Surface nodes', 'Tetrahedralization')."""
 from __future__ import annotations
 
 import numpy as np

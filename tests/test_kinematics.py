@@ -181,7 +181,7 @@ def random_state(geo, seed=0, scale=1e-3):
 
 @pytest.mark.parametrize("name", ALL)
 def test_patch_test_affine_field_gives_projected_strains(name):
-    """u = (ε + W) x, θ = axial(W) → ε_N = nᵀεn, ε_M = mᵀεn, ε_L = lᵀεn (ldpm.md §3)."""
+    """u = (ε + W) x, θ = axial(W) → ε_N = nᵀεn, ε_M = mᵀεn, ε_L = lᵀεn (docs/facet_law.md, 'Kinematics')."""
     geo = geometry(name)
     g = geo["g"]
     rng = np.random.default_rng(1)

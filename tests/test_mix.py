@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Tests of the mix design (ldpm.md §1.2), presets (coarse_graining.md §6) and Fuller sampling (§1.3)."""
+"""Tests of the mix design, presets and Fuller sampling (docs/ldpm_geometry.md, 'Mix design',
+'Fuller sampling')."""
 from __future__ import annotations
 
 import math
@@ -112,7 +113,7 @@ def test_fuller_volume_cdf_and_expected_count(name):
     F = lambda s: (s / da) ** nf  # noqa: E731
     theo = (F(d) - F(d0)) / (1 - F(d0))
     assert np.max(np.abs(emp - theo)) < 0.03  # KS-type distance on the volume CDF
-    # number CDF too: P(d) of §1.3
+    # number CDF too: P(d) of docs/ldpm_geometry.md, 'Fuller sampling'
     q = 3 - nf
     p_theo = (1 - (d0 / d) ** q) / (1 - (d0 / da) ** q)
     p_emp = np.arange(1, d.size + 1) / d.size

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Tests of try-and-reject particle placement (ldpm.md §1.5, homogenization_fe2.md §1.4 step 1).
+"""Tests of try-and-reject particle placement (docs/ldpm_geometry.md, 'Particle placement',
+'Periodic RVE geometry' step 1).
 
 Every placement is checked by brute force in ``tests/twin_placement.py``.
 """

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Tests of hcg_fe2.ldpm.tessellation: facet table, spec §2.5 regression data, NumPy twin,
+"""Tests of hcg_fe2.ldpm.tessellation: facet table, regression data of docs/ldpm_geometry.md,
+'Regression tetrahedra', NumPy twin,
 volume partition on the benchmark meshes, cell mass and rotational inertia."""
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ def test_facet_table_matches_spec_2_3():
 
 
 # ---------------------------------------------------------------------------------------------
-# §2.5 regression data
+# Workbench regression tetrahedra (docs/ldpm_geometry.md, 'Regression tetrahedra')
 # ---------------------------------------------------------------------------------------------
 
 IRR_T = [0.665594755, 0.922911841, 1.015951510]

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
 """Slow pure-Python twin of ``hcg_fe2.ldpm.facet_law.update_facets`` (tests only).
 
-Owns an independent, literal transcription of ldpm.md §5.0–5.5: one Python loop over the facets,
+Owns an independent, literal transcription of docs/facet_law.md ('Parameters and state' … 'Update
+algorithm'): one Python loop over the facets,
 every formula written as printed in the spec (σ0(ω) with its "σt if cos ω ≈ 0" guard, evaluated
 in 50-digit ``decimal`` arithmetic so that the printed form does not lose digits for cos ω → 0;
 σ_bc with its three cases; σ_bs with the plain exp). It shares no code with the kernel and takes
@@ -17,7 +18,7 @@ from decimal import Decimal, localcontext
 
 import numpy as np
 
-CHI = 0.99  # [AB] guard, ldpm.md §5.1 step 2
+CHI = 0.99  # large-edge guard, docs/facet_law.md, 'Large edges'
 
 #: Branch labels reported by :func:`twin_point`.
 BRANCHES = (
@@ -42,7 +43,8 @@ BRANCHES = (
 
 
 def sigma0_printed(omega, sigma_t, r_st, alpha):
-    """σ0(ω) exactly as printed in ldpm.md §5.1 step 1, in 50-digit decimal arithmetic."""
+    """σ0(ω) exactly as written in docs/facet_law.md, 'Fracture (tension and shear)', step 1, in
+    50-digit decimal arithmetic."""
     c = math.cos(omega)
     s = math.sin(omega)
     if abs(c) < 1e-15:
@@ -108,7 +110,7 @@ def twin_point(m, eps, eps_v, ell, area, old):
         labels.add("zero_strain")
         sN = sM = sL = 0.0
     elif eN > 0.0:
-        # §5.1
+        # fracture (docs/facet_law.md, 'Fracture (tension and shear)')
         omega = math.atan2(eN, math.sqrt(alpha) * eT)
         if ell >= CHI * lt:
             labels.add("tension_long_edge")
@@ -143,7 +145,7 @@ def twin_point(m, eps, eps_v, ell, area, old):
         crack = float(np.linalg.norm(ell * np.array([eN - sN / E0, eM - sM / ET,
                                                      eL - sL / ET])))
     else:
-        # §5.2
+        # compression ('Pore collapse (compression)')
         eD = eN - eps_v
         eDV = eps_v + beta * eD
         if eps_v <= 0.0:
@@ -177,7 +179,7 @@ def twin_point(m, eps, eps_v, ell, area, old):
             labels.add("compression_zero_clip")
         else:
             labels.add("compression_elastic")
-        # §5.3 with the current σN
+        # friction ('Friction (shear under compression)') with the current σN
         sigma_s_coh = sigma_s
         if Hs > 0.0:
             sigma_s_coh = sigma_s * math.exp(

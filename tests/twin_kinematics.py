@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: MIT
 """Slow pure-NumPy twin of ``hcg_fe2.ldpm.kinematics`` and ``hcg_fe2.ldpm.forces`` (tests only).
 
-Owns an independent, literal transcription of ldpm.md §3, §5.4, §6.1–6.2 and
-homogenization_fe2.md §1.2 in matrix form: per facet the 3 × 6 matrices
+Owns an independent, literal transcription of docs/facet_law.md ('Kinematics', 'Volumetric strain'),
+docs/explicit_dynamics.md ('Facet forces') and docs/homogenization.md ('Projection of the macro
+strain') in matrix form: per facet the 3 × 6 matrices
 ``B_k = ℓ⁻¹ [n m l]ᵀ A(x_k, x_C)`` with ``A = [I | −[x_C − x_k]×]`` are built explicitly,
 ``ε = B_b q_b − B_a q_a``, ``f_int = Σ A ℓ B_fᵀ σ`` and ``K = Σ A ℓ B_fᵀ D B_f`` (dense) with
 ``B_f = [−B_a, B_b]``; ε_V uses ``np.linalg.det``. Shares no code with the kernels.

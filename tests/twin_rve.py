@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: MIT
 """Slow pure-NumPy twin of the kernels of ``hcg_fe2.rve.operators`` (tests only).
 
-Owns an independent, literal transcription of homogenization_fe2.md §1.2–1.3 and §1.7 in
+Owns an independent, literal transcription of docs/homogenization.md ('Projection of the macro
+strain', 'The RVE
+problem', 'Condensed tangent') in
 matrix form, sharing no code with the kernels: per facet the 3 × 12 operator
 ``G_k = (1/ℓ) [n m l]ᵀ [−I, +[r_a]×ᵀ…]`` is built explicitly from ``ε = B_b q_b − B_a q_a``
 with ``B_k = ℓ⁻¹ [n m l]ᵀ [I | −[x_C − x_k]×]``; the Mandel projection from ``e_α · E n``;

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
 """Slow pure-NumPy twin of ``hcg_fe2.ldpm.tessellation.tessellate_kernel`` (tests only).
 
-Owns an independent, literal transcription of ldpm.md §2.2–2.4 and §2.7: one Python loop over
+Owns an independent, literal transcription of docs/ldpm_geometry.md, 'Tessellation' and 'Masses and
+inertias': one Python loop over
 the tets and over the 12 facets, vector formulas written as in the spec (``np.cross``,
 ``np.linalg.det`` for cone volumes, ``np.outer`` for the second moments). It shares no code with
 the kernel; the facet table is re-derived here from "the faces containing edge (a, b) are the

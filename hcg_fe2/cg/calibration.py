@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """HCG calibration: identify coarse-grained facet parameters from fine-scale RVE responses.
 
-Implements coarse_graining.md §2–§5 on the periodic RVE of ``hcg_fe2.rve``:
+Implements docs/hcg_calibration.md (Lale et al. 2018) on the periodic RVE of ``hcg_fe2.rve``:
 
 * a **loading history** (:class:`History`) is a mixed-control path of the RVE — uniaxial
   tension (k = 1) or unconfined compression (k = 2) — discretized in N_s increments;
@@ -16,9 +16,10 @@ Implements coarse_graining.md §2–§5 on the periodic RVE of ``hcg_fe2.rve``:
   parameters — by default p_CG = (σt, σs/σt, ℓt), the setting of the paper for reinforced
   concrete; elastic parameters are never re-identified;
 * a history that stops (no equilibrium past a softening peak) is compared over the
-  increments both the target and the CG response reached (§5).
+  increments both the target and the CG response reached (docs/hcg_calibration.md, 'Targets and objective').
 
-Size rules (§4) are checked before any work: the CG RVE has the FS RVE's size L, and
+Size rules (docs/hcg_calibration.md, 'Size rules') are checked before any work: the CG RVE has the
+FS RVE's size L, and
 5·n·da ≤ L (elastic/hardening response independent of the placement).
 
 Units: mm, MPa. Stresses are Mandel components (11, 22, 33, 23, 13, 12).
@@ -39,7 +40,8 @@ __all__ = ["History", "RVEResponse", "Targets", "CalibrationSetup", "Calibration
            "average_responses", "compute_targets", "calibrate", "check_size_rules", "characteristic_length_bound",
            "DEFAULT_PARAMETERS"]
 
-#: Facet parameters identified by default (coarse_graining.md §3, reinforced-concrete setting).
+#: Facet parameters identified by default (docs/hcg_calibration.md, 'Loading histories':
+#: reinforced-concrete setting).
 DEFAULT_PARAMETERS = ("tensile_strength", "shear_tensile_strength_ratio", "tensile_characteristic_length")
 #: Loading histories the calibration knows (name → builder in ``hcg_fe2.rve.mixed``).
 HISTORY_TYPES = ("uniaxial_tension", "unconfined_compression")
@@ -226,10 +228,12 @@ def characteristic_length_bound(response: RVEResponse, box_length: float) -> flo
 
 
 def compute_targets(mix, material, box_length: float, seeds, histories, solver_options=None) -> Targets:
-    """FS targets: every history on every FS realization, averaged (§2).
+    """FS targets: every history on every FS realization, averaged (docs/hcg_calibration.md,
+    'Targets and objective').
 
     Refuses (InputError) an RVE whose FS tension response cannot be followed past the peak —
-    the snap-back of an RVE at or above the critical size l_cr (coarse_graining.md §4, rule 3).
+    the snap-back of an RVE at or above the critical size l_cr (docs/hcg_calibration.md, 'Size
+    rules', rule 3).
     """
     responses = []
     ops = {s: _operators(mix, box_length, s) for s in seeds}
@@ -241,7 +245,7 @@ def compute_targets(mix, material, box_length: float, seeds, histories, solver_o
                     raise InputError(
                         f"the fine-scale tension response of RVE seed {s} (L = {box_length:g} mm) cannot be "
                         f"followed past increment {r.n} of {h.increments} ({r.reason}): a snap-back means "
-                        f"L ≥ l_cr, the critical RVE size (coarse_graining.md §4); l_ch ≥ "
+                        f"L ≥ l_cr, the critical RVE size (docs/hcg_calibration.md, 'Size rules'); l_ch ≥ "
                         f"{characteristic_length_bound(r, box_length):.3g} mm from the converged part. Use a "
                         "smaller box_length (and so a smaller coarse_graining_factor) or smaller increments")
         avg = average_responses(rs)
@@ -257,7 +261,8 @@ def _peak(r: RVEResponse) -> float:
 
 
 def check_size_rules(fine_mix, factor: float, box_length: float) -> None:
-    """coarse_graining.md §4: the CG RVE has the FS size L and 5·n·da ≤ L (raises InputError)."""
+    """docs/hcg_calibration.md, 'Size rules': the CG RVE has the FS size L and 5·n·da ≤ L (raises
+    InputError)."""
     da = float(fine_mix.max_aggregate_diameter)
     n = float(factor)
     if not 5.0 * n * da <= float(box_length) * (1.0 + 1e-12):
@@ -315,7 +320,7 @@ class CalibrationSetup:
                 raise InputError(f"calibration parameter {p!r} is not a FacetMaterial field; allowed: {', '.join(allowed)}")
             if p in ("normal_modulus", "shear_normal_coupling", "density"):
                 raise InputError(f"calibration parameter {p!r}: elastic parameters are not re-identified "
-                                 "(coarse_graining.md §3)")
+                                 "(docs/hcg_calibration.md, 'Coarse-grained mix')")
         for name in list(self.bounds) + list(self.initial):
             if name not in self.parameters:
                 raise InputError(f"bounds/initial name {name!r} is not among the calibrated parameters "
@@ -410,7 +415,7 @@ class _Objective:
         t0 = time.perf_counter()
         parts = []
         for k, (cg, fs) in enumerate(zip(self.responses(x), self.targets.responses)):
-            n = min(cg.n, fs.n)                   # common converged part (§5)
+            n = min(cg.n, fs.n)                   # common converged part
             r = np.zeros((fs.n, 6))
             r[:n] = (cg.stress[:n] - fs.stress[:n]) / self.scales[k]
             parts.append(np.sqrt(self.weights[k]) * r.ravel())
@@ -425,7 +430,8 @@ class _Objective:
 
 
 def calibrate(setup: CalibrationSetup, targets: Targets | None = None) -> CalibrationResult:
-    """Identify the CG parameters (nonlinear least squares, bounded, §2).
+    """Identify the CG parameters (nonlinear least squares, bounded; docs/hcg_calibration.md,
+    'Targets and objective').
 
     Args:
         setup: :class:`CalibrationSetup` (validated on construction).

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Explicit central-difference (leap-frog) dynamics of a distributed LDPM specimen (ldpm.md §6).
+"""Explicit central-difference (leap-frog) dynamics of a distributed LDPM specimen
+(docs/explicit_dynamics.md).
 
 Owns the time stepping: prescribed kinematics, facet strains and the facet law on the owned
 cells, internal forces assembled through the DOLFINx ghost scatter, lumped-mass update with

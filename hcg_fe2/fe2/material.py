@@ -2,7 +2,8 @@
 """The Gauss-point material contract of FE² and the materials that need no RVE.
 
 Owns the interface between the macro problem (``hcg_fe2.fe2.problem``) and whatever computes
-the stress at a quadrature point (homogenization_fe2.md §1.8, §2.2, §2.3), in the vocabulary of
+the stress at a quadrature point (docs/fe2.md, 'Gauss-point material contract' and 'Adaptive
+activation'), in the vocabulary of
 dolfinx_materials:
 
 * **gradients**: ``"Strain"``, the Mandel strain (n, 6) in the order (11, 22, 33, 23, 13, 12)
@@ -295,7 +296,7 @@ class LDPMHomogenizedElastic(_ConstantTangent):
     """Linear elasticity with a constant (6, 6) Mandel tensor: the RVE's condensed tangent.
 
     The tensor is computed once per RVE geometry (``C = (K_MM − K_Mf K_ff⁻¹ K_fM)/V``,
-    homogenization_fe2.md §1.7) and shared by all points. Build it with
+    docs/homogenization.md, 'Condensed tangent') and shared by all points. Build it with
     :meth:`hcg_fe2.fe2.materials.homogenized_elastic` from an RVE, or pass the array.
 
     Args:
@@ -323,7 +324,7 @@ class DamageHardening(GaussPointMaterial):
 
     ``σ = (1 − D(κ)) C ε``, ``κ = max(κ_n, |ε|)`` (Mandel norm), ``D = 1 − (k0/κ)^p`` for
     κ > k0, p < 1 (no softening). On loading the tangent is
-    ``(1 − D) C − D'(κ) (C ε) ⊗ ε/|ε|`` (homogenization_fe2.md §3.5, check D).
+    ``(1 − D) C − D'(κ) (C ε) ⊗ ε/|ε|`` (docs/fe2.md, 'Gauss-point material contract').
 
     To exercise cut-backs, ``max_strain_increment`` makes a point *fail* (``ok = False``)
     when ``|ε − ε_n|`` exceeds it, as an RVE Newton solve fails for too large a step.

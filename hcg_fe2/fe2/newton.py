@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Macro Newton of FE² with the homogenized tangent, cut-backs and commit-on-convergence.
 
-Owns the nonlinear solution strategy of homogenization_fe2.md §2.2 on a
+Owns the nonlinear solution strategy of docs/fe2.md, 'Newton with cut-backs', on a
 :class:`hcg_fe2.fe2.problem.MacroProblem`:
 
 * :func:`newton_solve` — Newton iterations at fixed load factor: material trial update at the

@@ -1,8 +1,7 @@
 # SPDX-License-Identifier: MIT
 """The DOLFINx macro problem of FE²: P1 displacement, quadrature stress/tangent, MUMPS solves.
 
-Owns the macro-scale discretisation of homogenization_fe2.md §2.1 and §3 on DOLFINx 0.5.2
-(the pattern of ``shared/examples/fe2_dolfinx052_example.py``):
+Owns the macro-scale discretisation of docs/fe2.md, 'Macro problem', on DOLFINx 0.5.2:
 
 * P1 vector displacement ``u`` (mm) on linear tetrahedra, quadrature degree 1, i.e. one Gauss
   point (one material point / RVE) per cell; quadrature functions ``σ_q`` (6, Mandel) and

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
 """Gmsh meshing of specimen shapes: the surface-node triangulation and the constrained tetrahedralization.
 
-Owns every call into gmsh (LDPM spec §1.4, §1.6). Two passes over the same OCC solid:
+Owns every call into gmsh (docs/ldpm_geometry.md, 'Surface nodes', 'Tetrahedralization'). Two
+passes over the same OCC solid:
 
 1. :func:`build_surface_mesh` meshes only the surface (element size ≈ ``spacing``, which the
    caller keeps in ``[d0, 2·d0]``). Its vertices are the zero-radius surface nodes, its
@@ -33,7 +34,8 @@ __all__ = ["SurfaceMesh", "MeshingError", "build_surface_mesh", "tetrahedralize"
 SNAP_REL_TOL = 1e-9
 #: Relative tolerance (× specimen size) for matching pass-2 gmsh nodes to our nodes.
 MATCH_REL_TOL = 1e-8
-#: Tets with ``|V| < DEGENERATE_REL_VOL · (mean edge)³`` are removed (spec §1.6).
+#: Tets with ``|V| < DEGENERATE_REL_VOL · (mean edge)³`` are removed (docs/ldpm_geometry.md,
+#: 'Tetrahedralization').
 DEGENERATE_REL_VOL = 1e-10
 #: Mesh size given to embedded points (never the active size: MeshSizeMax clamps it).
 _HUGE_SIZE = 1e6
@@ -299,7 +301,7 @@ def _orient_outward(nodes: np.ndarray, tri: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 def build_surface_mesh(shape, spacing: float) -> SurfaceMesh:
-    """Triangulate the surface of ``shape`` with gmsh (pass 1, spec §1.4).
+    """Triangulate the surface of ``shape`` with gmsh (pass 1, docs/ldpm_geometry.md, 'Surface nodes').
 
     Args:
         shape: a shape of ``hcg_fe2.geometry.shapes`` (``add_to_occ``, ``bounds``).
@@ -380,7 +382,8 @@ def _assemble_surface(tags, xyz, tri_tags, snaps, size, spacing) -> SurfaceMesh:
 
 
 def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float) -> np.ndarray:
-    """Constrained tetrahedralization of surface nodes + interior points (pass 2, spec §1.6).
+    """Constrained tetrahedralization of surface nodes + interior points (pass 2,
+    docs/ldpm_geometry.md, 'Tetrahedralization').
 
     Rebuilds the CAD of ``shape``, embeds every interior point as a mesh point of the volume,
     meshes the surface exactly as :func:`build_surface_mesh` did and fills the volume with
@@ -396,7 +399,8 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
     Returns:
         (T, 4) int64 positively oriented tets; node ids ``0..S-1`` are ``surface.nodes``,
         ``S..S+P-1`` the interior points in the given order, rows in a canonical order
-        (independent of gmsh's element order). Zero-volume tets are removed (spec §1.6);
+        (independent of gmsh's element order). Zero-volume tets are removed (docs/ldpm_geometry.md,
+        'Tetrahedralization');
         they arise where mirror-symmetric surface meshes meet at a box edge and make four
         nodes exactly coplanar, so the two diagonals of such a flat quad then appear as
         unmatched faces of the neighbouring tets (a zero-volume gap, harmless for LDPM).

@@ -1,14 +1,15 @@
 # SPDX-License-Identifier: MIT
 """Concrete mix design: volume fractions, simulated aggregate volume and Fuller diameter sampling.
 
-Owns :class:`MixDesign` (mix → aggregate volume fraction, ``shared/spec/ldpm.md`` §1.2), the mix
+Owns :class:`MixDesign` (mix → aggregate volume fraction, docs/ldpm_geometry.md, 'Mix design'), the mix
 presets (:data:`MIX_PRESETS`, :func:`get_mix`) and :func:`sample_fuller_diameters` (inverse-transform
-sampling of the Fuller number density, §1.3). Does not place particles (see
+sampling of the Fuller number density, docs/ldpm_geometry.md, 'Fuller sampling'). Does not place
+particles (see
 ``hcg_fe2.ldpm.placement``).
 
 Units: mm, tonne; densities and cement content in t/mm³ (375 kg/m³ = 3.75e-10 t/mm³).
 
-Volume fractions per unit volume of concrete (§1.2)::
+Volume fractions per unit volume of concrete (docs/ldpm_geometry.md, 'Mix design')::
 
     v_c = c / rho_c,   v_w = (w/c) c / rho_w,   v_a = 1 - v_c - v_w - v_air
     v_a0 = [1 - (d0/da)^nF] v_a          (aggregate with d >= d0, simulated explicitly)
@@ -105,7 +106,7 @@ class MixDesign:
                 f"max_aggregate_diameter / fuller_exponent or raise min_aggregate_diameter "
                 f"(d0 = {d0:g}, da = {da:g} mm, nF = {self.fuller_exponent:g}, v_a = {v_a:.5g})")
 
-    # --- volume fractions (ldpm.md §1.2) -------------------------------------------------------
+    # --- volume fractions (docs/ldpm_geometry.md, 'Mix design') -----------------------------------
     def volume_fractions(self) -> dict:
         """Volume fractions per unit concrete volume, –.
 
@@ -143,10 +144,10 @@ class MixDesign:
         return self.simulated_volume_fraction() * v
 
     def expected_particle_count(self, target_volume: float) -> float:
-        """Expected number of Fuller particles with total volume ``target_volume`` (mm³), §1.3."""
+        """Expected number of Fuller particles with total volume ``target_volume`` (mm³), 'Fuller sampling'."""
         return 6.0 * float(target_volume) / (math.pi * _mean_cubed_diameter(self))
 
-    # --- coarse graining (coarse_graining.md §1) ------------------------------------------------
+    # --- coarse graining (docs/hcg_calibration.md, 'Coarse-grained mix') ---------------------------
     def coarsened(self, factor: float) -> "MixDesign":
         """The coarse-grained mix: d0 and da multiplied by the coarsening factor n (≥ 1).
 
@@ -181,8 +182,9 @@ class MixDesign:
         return cls(**d)
 
 
-#: Mix presets. "benchmark": the [BM] meshes (shared/data/ldpm-benchmarks/README.md);
-#: C30/C35/C40: coarse_graining.md §6 Table 1 (c converted from kg/m³; a/c as consistency info).
+#: Mix presets. "benchmark": the cross-code benchmark meshes (Lale et al. 2026;
+#: tests/data/ldpm-benchmarks/README.md); C30/C35/C40: Lale et al. 2018, Table 1 (c converted from
+#: kg/m³; a/c as consistency info), see docs/hcg_calibration.md, 'Mix presets of the paper'.
 MIX_PRESETS: dict[str, MixDesign] = {
     "benchmark": MixDesign("benchmark", cement_content=3.75e-10, water_cement_ratio=0.4,
                            min_aggregate_diameter=6.0, max_aggregate_diameter=12.0, fuller_exponent=0.5,
@@ -238,7 +240,7 @@ def mix_from_config(value) -> MixDesign:
     return MixDesign.from_dict(data).coarsened(factor)
 
 
-# --- Fuller sampling (ldpm.md §1.3) --------------------------------------------------------------
+# --- Fuller sampling (docs/ldpm_geometry.md, 'Fuller sampling') ----------------------------------
 def _mean_cubed_diameter(mix: MixDesign) -> float:
     """E[d³] of the Fuller number density on [d0, da], mm³."""
     d0, da, nf = mix.min_aggregate_diameter, mix.max_aggregate_diameter, mix.fuller_exponent
@@ -257,7 +259,8 @@ def fuller_inverse_cdf(mix: MixDesign, p: np.ndarray) -> np.ndarray:
 def sample_fuller_diameters(mix: MixDesign, target_volume: float, rng: np.random.Generator) -> np.ndarray:
     """Draw Fuller-distributed diameters whose total volume is just below ``target_volume``.
 
-    Inverse-transform sampling of the number density of §1.3, in vectorised batches: draws
+    Inverse-transform sampling of the number density of docs/ldpm_geometry.md, 'Fuller sampling',
+    in vectorised batches: draws
     accumulate until Σ π d³/6 >= target, trailing draws are dropped while the sum exceeds the
     target (so the final total is <= target and > target − π da³/6), and the result is sorted
     descending (placement order, largest first).

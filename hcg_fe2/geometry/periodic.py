@@ -2,7 +2,8 @@
 """The periodic LDPM RVE: image particles, periodic Delaunay (one copy per tet), periodic facets.
 
 Owns :class:`PeriodicRVE`, :func:`generate_periodic_rve`, :func:`build_periodic_rve_from_points`
-and the periodic Delaunay :func:`periodic_delaunay` (homogenization_fe2.md §1.4). Does not own
+and the periodic Delaunay :func:`periodic_delaunay` (docs/ldpm_geometry.md, 'Periodic RVE
+geometry'). Does not own
 the particle placement (``hcg_fe2.ldpm.placement``), the mix (``hcg_fe2.geometry.mix``) or the
 facet/cell kernels (``hcg_fe2.ldpm.tessellation``), which it calls.
 
@@ -47,7 +48,7 @@ MIN_BOX_LENGTH_FACTOR = 4.0
 #: The 27 image shifts, (27, 3) int8; index 13 is the zero shift.
 SHIFTS = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)], dtype=np.int8)
 
-#: Local (a, b) node pair of facet k of a tetrahedron (ldpm.md §2.3).
+#: Local (a, b) node pair of facet k of a tetrahedron (docs/ldpm_geometry.md, 'The 12 facets').
 FACET_PAIRS = np.array([[0, 1], [0, 1], [0, 2], [0, 2], [0, 3], [0, 3],
                         [1, 2], [1, 2], [1, 3], [1, 3], [2, 3], [2, 3]], dtype=np.int64)
 

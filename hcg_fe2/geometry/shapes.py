@@ -9,7 +9,7 @@ reduced to plain data, ``(shape_code, shape_params)``, read by the Numba functio
 :func:`signed_distance` (negative inside, distance in mm; for composite shapes a conservative
 bound: ``-signed_distance(x) <= true distance to the boundary``).
 
-Coordinate conventions (match the benchmark meshes of ``shared/data/ldpm-benchmarks``):
+Coordinate conventions (match the benchmark meshes of ``tests/data/ldpm-benchmarks``):
 
 * ``Prism(lx, ly, lz)``: ``[0,lx]×[0,ly]×[0,lz]``.
 * ``Cylinder(diameter, height)``: axis z through x = y = 0, ``z ∈ [0, height]``.
@@ -87,7 +87,8 @@ class DeepBeam(Prism):
         return cls(length, width, depth)
 
 
-#: Outer geometry of the Kosa deep beams (coarse_graining.md §7): length, depth, width (mm).
+#: Outer geometry of the Kosa deep beams (Lale et al. 2018; docs/hcg_calibration.md, 'Mix presets
+#: of the paper'): length, depth, width (mm).
 DEEP_BEAMS = {
     "B2": (1100.0, 475.0, 240.0),
     "B8": (1500.0, 475.0, 240.0),

@@ -20,12 +20,14 @@ from hcg_fe2.errors import InputError, require_positive
 
 log = logging.getLogger(__name__)
 
-#: Fictitious diameter of surface nodes in the tessellation, as a multiple of d0 (ldpm.md §2.1).
+#: Fictitious diameter of surface nodes in the tessellation, as a multiple of d0
+#: (docs/ldpm_geometry.md, 'Tessellation').
 SURFACE_NODE_DIAMETER_FACTOR = 1.1
 
 
 def tessellation_diameters(diameters: np.ndarray, min_diameter: float) -> np.ndarray:
-    """Copy of ``diameters`` (mm) with zero-radius surface nodes given 1.1·d0 (ldpm.md §2.1)."""
+    """Copy of ``diameters`` (mm) with zero-radius surface nodes given 1.1·d0
+    (docs/ldpm_geometry.md, 'Tessellation')."""
     d = np.array(diameters, dtype=np.float64)
     d[d == 0.0] = SURFACE_NODE_DIAMETER_FACTOR * min_diameter
     return d
@@ -95,7 +97,8 @@ class Specimen:
         return float(np.pi / 6.0 * np.sum(d**3))
 
     def tessellation_diameters(self) -> np.ndarray:
-        """Diameters used by the tessellation: surface nodes get 1.1·d0 (ldpm.md §2.1)."""
+        """Diameters used by the tessellation: surface nodes get 1.1·d0 (docs/ldpm_geometry.md,
+        'Tessellation')."""
         return tessellation_diameters(self.diameters, self.min_diameter)
 
     def summary(self) -> dict:

@@ -3,7 +3,8 @@
 
 Owns parsing and consistency checking of ``<prefix>-data-nodes.dat`` (``x y z``),
 ``<prefix>-data-particles.dat`` (``n x y z d``, d = 0 marks a surface node) and
-``<prefix>-data-tets.dat`` (four zero-based node ids), ldpm.md §2.6, and the import of such a
+``<prefix>-data-tets.dat`` (four zero-based node ids), docs/ldpm_geometry.md, 'Workbench files',
+and the import of such a
 mesh as a :class:`~hcg_fe2.geometry.specimen.Specimen`. Does not read the facet files: the
 tessellation is recomputed (``hcg_fe2.ldpm.tessellation``).
 

@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: MIT
 """LDPM facet constitutive law: strain-driven update of all facets and its consistent tangent.
 
-Owns the per-facet state record (:class:`FacetState`), the explicit update of ldpm.md §5.5
-(current [CH]/[AB] law of §5.1–5.3 with the judgements of §9: current σN in the friction
-boundary, the [AB] ℓ ≥ χ ℓt guard with χ = 0.99, kt, r_Hs shear softening, densification Ed,
+Owns the per-facet state record (:class:`FacetState`), the explicit update of docs/facet_law.md,
+'Update algorithm' (the current law of the Chrono and Abaqus-user-element implementations with
+the choices of 'Choices among the reference implementations': current σN in the friction
+boundary, the large-edge guard ℓ ≥ χ ℓt with χ = 0.99, kt, r_Hs shear softening, densification Ed,
 ``ε_N > 0`` selects the tensile branch, ``atan2`` for ω) and the algorithmic tangent
 D = ∂σ/∂ε of that same update. Does not own kinematics (strains, ε_V), forces, or the
 parameter record (``hcg_fe2.ldpm.material``, whose ``P_*`` indices address ``params``).
@@ -11,7 +12,8 @@ parameter record (``hcg_fe2.ldpm.material``, whose ``P_*`` indices address ``par
 Legend (literature symbol → name):
 
 * ε_N, ε_M, ε_L → ``strain[:, I_N]``, ``strain[:, I_M]``, ``strain[:, I_L]`` (normal, two
-  shear facet strains, –); ε_T = √(ε_M² + ε_L²); ε_V → ``volumetric_strain`` (tet, §5.4).
+  shear facet strains, –); ε_T = √(ε_M² + ε_L²); ε_V → ``volumetric_strain`` (tet,
+  docs/facet_law.md, 'Volumetric strain').
 * σ_N, σ_M, σ_L → ``stress[:, I_N | I_M | I_L]`` (MPa, tractions on the projected facet).
 * ε_N^max, ε_T^max → ``max_normal_strain``, ``max_shear_strain`` (history, initialised 0).
 * ε = √(ε_N² + α ε_T²), σ = √(σ_N² + (σ_M² + σ_L²)/α): effective strain and stress.
@@ -22,7 +24,8 @@ Legend (literature symbol → name):
   W − ½ ℓ A (σ_N²/E0 + (σ_M² + σ_L²)/E_T); crack opening w (mm, tensile branch only).
 
 Numerics: σ0(ω) is evaluated as the stable root 2/(b + √(b² + 4a)) of the parabola along the
-ray (algebraically identical to the §5.1 formula, without its cancellation for cos ω → 0, so no
+ray (algebraically identical to the formula of docs/facet_law.md, 'Fracture (tension and shear)',
+without its cancellation for cos ω → 0, so no
 cos ω guard is needed). Boundaries that cannot be active are not evaluated, which leaves the
 results unchanged and makes elastic facets cheap: σ_bt is skipped if the predictor σ* < 0
 (σ = 0 anyway); atan2/pow are skipped if σ* lies below the lower bound
@@ -30,7 +33,7 @@ results unchanged and makes elastic facets cheap: σ_bt is skipped if the predic
 σ_N < −σc0 (σ_bc ≥ σc0); σ_bs only if σ_T* exceeds the cohesion (σ_bs ≥ σs for σ_N ≤ 0 and
 μ0 ≥ μ∞ ≥ 0). Kernels use ``error_model="numpy"`` (no Python zero-division checks; the law
 never divides by zero: ε > 0 in the tensile branch, σ_T* > σ_bs ≥ 0 in the radial return).
-Facet deletion at ε_V > 0.2 ([AB]/jax only, §9 row 12) is not implemented.
+Facet deletion at ε_V > 0.2 (jax-ldpm only) is not implemented.
 The per-facet code is written once inside the loop of a kernel factory with the compile-time
 flag ``want_tangent`` (one kernel without, one with the tangent).
 """
@@ -262,7 +265,7 @@ def _make_kernel(want_tangent):
             vl = 0.0
 
             if en > 0.0:
-                # ======================== FRACTURE / COHESION (§5.1) ========================
+                # ===== FRACTURE / COHESION (docs/facet_law.md, 'Fracture (tension and shear)') =====
                 eeff = math.sqrt(en * en + alpha * eshear * eshear)
                 inv_e = 1.0 / eeff
                 inv_e0 = k[K_INV_E0]
@@ -291,7 +294,7 @@ def _make_kernel(want_tangent):
                     if ell < TENSILE_LENGTH_GUARD * lt:
                         ht = 2.0 * e0 * ell / (lt - ell)           # = 2 E0/(ℓt/ℓ − 1)
                         inv_st = k[K_INV_SIGMA_T]
-                    else:  # [AB] large-edge guard
+                    else:  # large-edge guard (docs/facet_law.md, 'Large edges')
                         ht = 2.0 * e0 * TENSILE_LENGTH_GUARD / (1.0 - TENSILE_LENGTH_GUARD)
                         inv_st = k[K_INV_SIGMA_T] / math.sqrt(TENSILE_LENGTH_GUARD * lt / ell)
                     sin_w = en * inv_e
@@ -388,7 +391,7 @@ def _make_kernel(want_tangent):
                     dll = gl * dsl + f * (alpha - gl * gl)
 
             elif en < 0.0 or eshear > 0.0:
-                # ============================ COMPRESSION (§5.2) ============================
+                # ============ COMPRESSION (docs/facet_law.md, 'Pore collapse (compression)') ============
                 sc0 = k[K_SIGMA_C0]
                 enc = e0 if sn_o > -sc0 else k[K_ED]
                 sn_trial = sn_o + enc * (en - en_o)
@@ -453,7 +456,7 @@ def _make_kernel(want_tangent):
                         sn = sn_trial
                         dsn_den = enc
 
-                # ========================== SHEAR / FRICTION (§5.3) ==========================
+                # ===== SHEAR / FRICTION (docs/facet_law.md, 'Friction (shear under compression)') =====
                 tm = sm_o + et_mod * (em - em_o)
                 tl = sl_o + et_mod * (el - el_o)
                 tt = math.sqrt(tm * tm + tl * tl)
@@ -461,7 +464,7 @@ def _make_kernel(want_tangent):
                 hs = k[K_HS]
                 dss_demax = 0.0
                 emax = 0.0
-                if hs > 0.0:  # [AB] cohesion degradation by the tensile history
+                if hs > 0.0:  # cohesion degradation by the tensile history (Abaqus user element)
                     emax = math.sqrt(enmax * enmax + alpha * etmax * etmax)
                     z = emax / sqa - k[K_SS_ET]
                     if z > 0.0:
@@ -511,7 +514,7 @@ def _make_kernel(want_tangent):
                     else:
                         dmm = et_mod
                         dll = et_mod
-            # else: ε_eff = 0 → σ = 0 (§5.5 step 4)
+            # else: ε_eff = 0 → σ = 0 ('Update algorithm')
 
             # ---- step 19 energies, step 20 store ---------------------------------------------
             work = work_o + 0.5 * la * ((sn_o + sn) * (en - en_o) + (sm_o + sm) * (em - em_o)
@@ -555,7 +558,8 @@ def update_facets(params, strain_new, volumetric_strain, length, area,
                   old_internal_work,
                   new_strain, new_stress, new_max_normal_strain, new_max_shear_strain,
                   new_internal_work, new_dissipated_energy, new_crack_opening):
-    """Strain-driven update of F facets (ldpm.md §5.5), pure: reads ``old_*``, writes ``new_*``.
+    """Strain-driven update of F facets (docs/facet_law.md, 'Update algorithm'), pure: reads
+    ``old_*``, writes ``new_*``.
 
     For each facet all old values are read before any new value is written, so the ``new_*``
     arrays may be the ``old_*`` arrays (in-place update).
@@ -563,7 +567,7 @@ def update_facets(params, strain_new, volumetric_strain, length, area,
     Args:
         params: (N_PARAMS,) flat material vector (``FacetMaterial.to_array()``).
         strain_new: (F, 3) current total strains [ε_N, ε_M, ε_L].
-        volumetric_strain: (F,) ε_V of each facet's tet (§5.4).
+        volumetric_strain: (F,) ε_V of each facet's tet (docs/facet_law.md, 'Volumetric strain').
         length: (F,) edge lengths ℓ, mm.
         area: (F,) projected facet areas A, mm².
         old_strain, old_stress: (F, 3) committed strains (–) and stresses (MPa).
@@ -640,7 +644,8 @@ def _check_inputs(strain_new, volumetric_strain, length, area, old, out):
 
 def update(material_array, strain_new, volumetric_strain, length, area, old: FacetState,
            out: FacetState) -> FacetState:
-    """Update all facets from the committed state ``old`` into ``out`` (ldpm.md §5.5).
+    """Update all facets from the committed state ``old`` into ``out`` (docs/facet_law.md, 'Update
+    algorithm').
 
     Args:
         material_array: (N_PARAMS,) ``FacetMaterial.to_array()`` (a FacetMaterial is accepted).

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""LDPM internal forces, elastic stiffness and stable explicit time step (ldpm.md §6.1–6.4).
+"""LDPM internal forces, elastic stiffness and stable explicit time step (docs/explicit_dynamics.md).
 
 Owns, on plain facet arrays:
 
@@ -15,7 +15,8 @@ Owns, on plain facet arrays:
 Does not own the facet strains (``hcg_fe2.ldpm.kinematics``), the constitutive law, the
 masses (``hcg_fe2.ldpm.tessellation.cell_properties``) or the time integrator.
 
-Sign convention (ldpm.md §6.1). Nodal DOFs are ``q_i = (u_i, θ_i)``; DOF order of node i in
+Sign convention (docs/explicit_dynamics.md, 'Facet forces'). Nodal DOFs are ``q_i = (u_i, θ_i)``;
+DOF order of node i in
 a global vector is ``6 i + (ux, uy, uz, θx, θy, θz)``. The facet traction is
 ``t = σ_N n + σ_M m + σ_L l`` (MPa, tension positive) and ``F = A t`` (N). The **internal
 (resisting) force vector** is ``f_int = ∂W_int/∂q`` with ``W_int = Σ_f A ℓ σ·ε`` varied at fixed
@@ -533,7 +534,7 @@ def elastic_stiffness_matrix(area, length, normal, tangent_m, tangent_l, lever_a
 
 @dataclass
 class StableTimeStep:
-    """Stable explicit time step estimate (ldpm.md §6.4).
+    """Stable explicit time step estimate (docs/explicit_dynamics.md, 'Stable time step').
 
     Attributes:
         dt: recommended step = safety · dt_critical, s.

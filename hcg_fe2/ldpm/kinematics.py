@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
 """LDPM kinematics: facet strains from the nodal rigid-body motions and tet volumetric strains.
 
-Owns ldpm.md §3 and §5.4 on plain arrays (no dataclass, so the same kernels serve specimens,
+Owns docs/facet_law.md, 'Kinematics' and 'Volumetric strain', on plain arrays (no dataclass, so the
+same kernels serve specimens,
 periodic RVEs with unwrapped image coordinates and partitioned meshes):
 
 * facet strains ε = (ε_N, ε_M, ε_L) from the displacement jump at the facet centroid,
@@ -9,13 +10,14 @@ periodic RVEs with unwrapped image coordinates and partitioned meshes):
   ``e_α ∈ {n, m, l}`` and ``r_k = x_C − x_k`` (reference lever arms, small rotations);
 * the tet volumetric strain ``ε_V = (V − V0) / (3 V0)`` from the current vertex positions
   (translations only);
-* the macro-strain projection of a periodic RVE (homogenization_fe2.md §1.2): rows
+* the macro-strain projection of a periodic RVE (docs/homogenization.md, 'Projection of the macro
+strain'): rows
   ``P^α_sym`` in Mandel order (11, 22, 33, 23, 13, 12), so that ``P^α · E = e_α · E · n``.
 
 Does not own the facet geometry (``hcg_fe2.ldpm.tessellation``), the constitutive law or the
 force assembly (``hcg_fe2.ldpm.forces``).
 
-Matrix form used throughout (ldpm.md §3, §6.2): ``ε = B_b q_b − B_a q_a`` with
+Matrix form used throughout (docs/facet_law.md, 'Kinematics'): ``ε = B_b q_b − B_a q_a`` with
 ``q_k = (u_k, θ_k)`` and row α of ``ℓ B_k`` equal to ``(e_α, r_k × e_α)`` (because
 ``e_α · (θ × r) = θ · (r × e_α)``).
 """
@@ -35,7 +37,7 @@ MANDEL_PAIRS = np.array([[0, 0], [1, 1], [2, 2], [1, 2], [0, 2], [0, 1]], dtype=
 @numba.njit(cache=True)
 def facet_strains(u, theta, node_a, node_b, normal, tangent_m, tangent_l, lever_a, lever_b,
                   length, out):
-    """Facet strains (ε_N, ε_M, ε_L) from nodal translations and rotations (ldpm.md §3).
+    """Facet strains (ε_N, ε_M, ε_L) from nodal translations and rotations (docs/facet_law.md, 'Kinematics').
 
     Args:
         u: (N, 3) nodal translations, mm.
@@ -136,12 +138,13 @@ def tet_volumes_from_points(tet_points, out):
 
 @numba.njit(cache=True)
 def tet_volumetric_strain_affine(tet_points, u, tets, volume0, grad, out):
-    """ε_V = (V − V0)/(3 V0) with vertex positions X + grad·X + u (ldpm.md §5.4, periodic RVE).
+    """ε_V = (V − V0)/(3 V0) with vertex positions X + grad·X + u (docs/facet_law.md, 'Volumetric
+    strain'; periodic RVE).
 
     V − V0 is evaluated as a multilinear expansion in the vertex displacements (accurate for
     tiny strains, exactly 0 for u = 0 and grad = 0). For a periodic RVE the total vertex
     displacement is ``H X_P + w_P`` at the unwrapped image position ``X_P``
-    (homogenization_fe2.md §1.2): pass ``grad = H`` and the fluctuations ``w``.
+    (docs/homogenization.md, 'Projection of the macro strain'): pass ``grad = H`` and the fluctuations ``w``.
 
     Args:
         tet_points: (T, 4, 3) reference vertex coordinates X, mm.
@@ -170,7 +173,8 @@ def tet_volumetric_strain_affine(tet_points, u, tets, volume0, grad, out):
 
 @numba.njit(cache=True)
 def tet_volumetric_strain(tet_points, u, tets, volume0, out):
-    """ε_V = (V − V0)/(3 V0) of every tet from the current vertex positions X + u (ldpm.md §5.4).
+    """ε_V = (V − V0)/(3 V0) of every tet from the current vertex positions X + u
+    (docs/facet_law.md, 'Volumetric strain').
 
     Rotations do not move the vertices. All 12 facets of a tet share its ε_V.
 
@@ -188,7 +192,8 @@ def tet_volumetric_strain(tet_points, u, tets, volume0, out):
 
 
 def facet_macro_strain_projection(normal, tangent_m, tangent_l) -> np.ndarray:
-    """Rows P^α_sym of the macro-strain contribution ε_α += P^α · E (homogenization_fe2.md §1.2).
+    """Rows P^α_sym of the macro-strain contribution ε_α += P^α · E (docs/homogenization.md,
+    'Projection of the macro strain').
 
     With E in Mandel order ``[E11, E22, E33, √2 E23, √2 E13, √2 E12]`` the row of direction
     e_α (n, m or l) and facet normal n is

@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: MIT
 """LDPM facet material parameters: one validated record, its flat kernel vector and the presets.
 
-Owns the parameter set of the current LDPM facet law (ldpm.md §5.0, names of §7.1), its
-validation, the derived macroscopic constants (§4, §5.1) and the named parameter sets A–E of
-§7.2 plus the C30/C35/C40 mixes of coarse_graining.md §6. Does not own the law itself
+Owns the parameter set of the current LDPM facet law (docs/facet_law.md, 'Parameters and state'), its
+validation, the derived macroscopic constants ('Elastic behaviour', 'Fracture (tension and shear)') and the named parameter sets A–E of
+docs/facet_law.md, 'Parameter presets', incl. the C30/C35/C40 mixes of Lale et al. 2018. Does not
+own the law itself
 (``hcg_fe2.ldpm.facet_law``).
 
 Legend (literature symbol → field name; units mm, N, MPa, s, tonne):
@@ -101,13 +102,14 @@ PARAM_FIELDS = {
 }
 assert sorted(PARAM_FIELDS) == list(range(N_PARAMS))
 
-#: χ of the [AB] large-edge guard: for ℓ ≥ χ ℓt, H_t = 2 E0 χ/(1 − χ), σt_eff = σt √(χ ℓt/ℓ).
+#: χ of the large-edge guard (docs/facet_law.md, 'Large edges'): for ℓ ≥ χ ℓt, H_t = 2 E0 χ/(1 −
+#: χ), σt_eff = σt √(χ ℓt/ℓ).
 TENSILE_LENGTH_GUARD = 0.99
 
 
 @dataclass(frozen=True, kw_only=True)
 class FacetMaterial:
-    """Parameters of the LDPM facet law (ldpm.md §5, names of §7.1). Keyword-only, validated.
+    """Parameters of the LDPM facet law (docs/facet_law.md, 'Parameters and state'). Keyword-only, validated.
 
     Attributes:
         density: ρ, mass density, t/mm³ (2.338e-9 t/mm³ = 2338 kg/m³), > 0.
@@ -131,7 +133,7 @@ class FacetMaterial:
         asymptotic_friction: μ∞, friction coefficient for |σN| ≫ σN0, in [0, μ0]; default 0.
         transitional_normal_stress: σN0, MPa, > 0; default 600.
         tensile_unloading: kt, fraction of the inelastic effective strain below which the
-            tensile boundary vanishes, in [0, 1]; default 0 (always set explicitly, §9 row 14).
+            tensile boundary vanishes, in [0, 1]; default 0 (always set explicitly).
         shear_softening_ratio: r_Hs = Hs/E0, shear softening modulus ratio, ≥ 0; default 0.
     """
 
@@ -232,13 +234,14 @@ class FacetMaterial:
 
     @property
     def macroscopic_young_modulus(self) -> float:
-        """E = E0 (2 + 3α)/(4 + α), MPa (isotropic-lattice estimate, ldpm.md §4)."""
+        """E = E0 (2 + 3α)/(4 + α), MPa (isotropic-lattice estimate, docs/facet_law.md, 'Elastic
+        behaviour')."""
         a = self.shear_normal_coupling
         return self.normal_modulus * (2.0 + 3.0 * a) / (4.0 + a)
 
     @property
     def macroscopic_poisson_ratio(self) -> float:
-        """ν = (1 − α)/(4 + α) (ldpm.md §4)."""
+        """ν = (1 − α)/(4 + α) (docs/facet_law.md, 'Elastic behaviour')."""
         a = self.shear_normal_coupling
         return (1.0 - a) / (4.0 + a)
 
@@ -255,7 +258,7 @@ class FacetMaterial:
         return math.sqrt(self.normal_modulus / self.density)
 
     def tensile_softening_modulus(self, length):
-        """H_t(ℓ) = 2 E0/(ℓt/ℓ − 1), MPa, with the [AB] guard 2 E0 χ/(1 − χ) for ℓ ≥ χ ℓt.
+        """H_t(ℓ) = 2 E0/(ℓt/ℓ − 1), MPa, with the large-edge guard 2 E0 χ/(1 − χ) for ℓ ≥ χ ℓt.
 
         Args:
             length: facet edge length(s) ℓ, mm (scalar or array).
@@ -324,7 +327,7 @@ class FacetMaterial:
 
 
 # ----------------------------------------------------------------------------------------------
-# presets (ldpm.md §7.2, coarse_graining.md §6)
+# presets (docs/facet_law.md, 'Parameter presets')
 # ----------------------------------------------------------------------------------------------
 
 _SET_A = dict(
@@ -339,7 +342,8 @@ _SET_A = dict(
 
 
 def _wb_set(density, e0, st, lt, rst, sc0, hc0, kc0, kc1, mu0, ed):
-    """Sets B–D of ldpm.md §7.2 (common: α 0.25, nt 0.2, Hc1/E0 0.1, κc2 5, μ∞ 0, σN0 600)."""
+    """Sets B–D of docs/facet_law.md, 'Parameter presets' (common: α 0.25, nt 0.2, Hc1/E0 0.1, κc2
+    5, μ∞ 0, σN0 600)."""
     return dict(_SET_A, density=density, normal_modulus=e0, tensile_strength=st,
                 tensile_characteristic_length=lt, shear_tensile_strength_ratio=rst,
                 softening_exponent=0.2, compressive_yield_stress=sc0,
@@ -350,13 +354,13 @@ def _wb_set(density, e0, st, lt, rst, sc0, hc0, kc0, kc1, mu0, ed):
 
 
 _PRESET_VALUES = {
-    # A: benchmark set of Lale et al. 2026 ([BM]); the recommended default.
+    # A: benchmark set of Lale et al. 2026 (cross-code benchmark); the recommended default.
     "A": _SET_A,
-    # B–D: [WB] gen_LDPMCSL_properties.py "Cusatis et al. 2011 Sect. 3 / 4 / 5.1".
+    # B–D: as labelled in the Chrono Workbench, "Cusatis et al. 2011b Sect. 3 / 4 / 5.1".
     "B": _wb_set(2.37e-9, 43748.0, 4.03, 120.0, 2.7, 150.0, 0.4, 2.0, 1.0, 0.2, 1.0),
     "C": _wb_set(2.4e-9, 46260.0, 3.04, 100.0, 5.75, 35.0, 0.1, 4.0, 1.0, 0.05, 1.0),
     "D": _wb_set(2.29e-9, 38636.0, 4.16, 100.0, 2.7, 120.0, 0.67, 3.8, 1.2, 0.4, 1.81),
-    # E: single-tetrahedron verification set ([BM] Abaqus .inp, jax single_tet).
+    # E: single-tetrahedron verification set of the cross-code benchmark (Lale et al. 2026).
     "E": dict(_SET_A, density=2.4e-9, normal_modulus=30000.0, shear_normal_coupling=0.2,
               tensile_strength=3.0, tensile_characteristic_length=250.0,
               shear_tensile_strength_ratio=2.5, softening_exponent=0.2,
@@ -366,7 +370,7 @@ _PRESET_VALUES = {
               initial_friction=0.4, asymptotic_friction=0.0, transitional_normal_stress=600.0,
               densification_ratio=1.0, volumetric_deviatoric_coupling=0.0,
               tensile_unloading=0.0),
-    # coarse_graining.md §6 (Table 1 of the HCG paper); other parameters = set A.
+    # Lale et al. 2018, Table 1 (HCG paper); other parameters = set A.
     "C30": dict(_SET_A, normal_modulus=38580.0, tensile_strength=2.5,
                 tensile_characteristic_length=300.0, shear_tensile_strength_ratio=4.1,
                 compressive_yield_stress=100.0),
@@ -378,7 +382,7 @@ _PRESET_VALUES = {
                 compressive_yield_stress=150.0),
 }
 
-#: Named parameter sets (ldpm.md §7.2 A–E, coarse_graining.md §6 C30/C35/C40).
+#: Named parameter sets (docs/facet_law.md, 'Parameter presets': A–E, C30/C35/C40).
 MATERIAL_PRESETS = {name: FacetMaterial(**values) for name, values in _PRESET_VALUES.items()}
 MATERIAL_PRESETS["benchmark"] = MATERIAL_PRESETS["A"]
 

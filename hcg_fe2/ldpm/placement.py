@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: MIT
 """Aggregate placement: try-and-reject, largest first, in a specimen shape or a periodic cube.
 
-Owns :func:`place_particles` (specimen with zero-radius surface nodes, ``shared/spec/ldpm.md``
-§1.5) and :func:`place_particles_periodic` (periodic cube with minimum-image distances,
-``shared/spec/homogenization_fe2.md`` §1.4 step 1). Does not sample diameters
+Owns :func:`place_particles` (specimen with zero-radius surface nodes, docs/ldpm_geometry.md,
+'Particle placement') and :func:`place_particles_periodic` (periodic cube with minimum-image distances,
+docs/ldpm_geometry.md, 'Periodic RVE geometry', step 1). Does not sample diameters
 (``hcg_fe2.geometry.mix``) or make surface nodes. No dolfinx, no MPI.
 
 Rules for a candidate centre x of a particle of radius r = d/2 (d0 = minimum diameter):
@@ -322,7 +322,8 @@ def _grid(span: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
 
 def place_particles(diameters, shape, surface_nodes, d0, rng, *, gap_factor=0.2, surface_clearance_factor=0.55,
                     max_attempts_per_particle=100_000) -> PlacementResult:
-    """Place spheres in ``shape`` by try-and-reject, largest first (ldpm.md §1.5).
+    """Place spheres in ``shape`` by try-and-reject, largest first (docs/ldpm_geometry.md,
+    'Particle placement').
 
     Args:
         diameters: (n,) particle diameters, mm (placed in descending order).

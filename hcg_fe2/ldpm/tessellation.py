@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: MIT
 """LDPM tessellation: the 12 facets of each Delaunay tetrahedron, their geometry and the cell masses.
 
-Owns the facet construction of ldpm.md §2.2–2.4 (edge, face and tet points from the particle
-radii; facet order of §2.3; projected area, normal/tangent frame, centroid, lever arms, cone
-volumes) and the lumped cell mass and rotational inertia of §2.7. Does not own the Delaunay
+Owns the facet construction of docs/ldpm_geometry.md, 'Tessellation' (edge, face and tet points
+from the particle
+radii; facet order of 'The 12 facets'; projected area, normal/tangent frame, centroid, lever arms, cone
+volumes) and the lumped cell mass and rotational inertia of 'Masses and inertias'. Does not own the Delaunay
 meshing (``hcg_fe2.geometry``), the choice of the fictitious surface-node diameter 1.1·d0
 (the caller passes the tessellation diameters) or any file format.
 
@@ -27,7 +28,7 @@ Conventions (units mm, t):
   where the fictitious surface radii sum to 6.6 mm; the prism, cylinder and dog-bone meshes have
   none. With this sign the cone volumes partition every tet exactly: Σ over its facets of
   ``V_a + V_b`` = |tet volume|, and ``V_a + V_b = s A ℓ / 3``.
-  The reference codes use ``|V_a| + |V_b|`` (ldpm.md §2.4, §9 row 18), kept as
+  The reference codes use ``|V_a| + |V_b|`` (docs/ldpm_geometry.md, 'Facet geometry'), kept as
   ``FacetData.volume``; it overcounts by ~1e-7–1e-5 where facets fold or cones invert.
 
 All coordinates are taken from per-tet point arrays ``(T, 4, 3)`` so that a periodic RVE can
@@ -42,7 +43,7 @@ import numpy as np
 
 from hcg_fe2.errors import InputError, require_range
 
-#: (12, 2) local node pair (a, b), a < b, of facet k of a tet (ldpm.md §2.3).
+#: (12, 2) local node pair (a, b), a < b, of facet k of a tet (docs/ldpm_geometry.md, 'The 12 facets').
 FACET_PAIRS = np.array([[0, 1], [0, 1], [0, 2], [0, 2], [0, 3], [0, 3],
                         [1, 2], [1, 2], [1, 3], [1, 3], [2, 3], [2, 3]], dtype=np.int64)
 #: (12,) face whose face point is vertex P2 of facet k; face j is opposite local node j.
@@ -116,7 +117,8 @@ class FacetData:
 
 @dataclass
 class CellData:
-    """Per-node cell volume, lumped mass and rotational inertia (ldpm.md §2.7).
+    """Per-node cell volume, lumped mass and rotational inertia (docs/ldpm_geometry.md, 'Masses and
+    inertias').
 
     Attributes:
         volume: (N,) Σ |cone volume| over the incident facets (reference convention), mm³.
@@ -170,7 +172,7 @@ def tet_volumes(nodes, tets) -> np.ndarray:
 
 
 def clean_tets(nodes, tets, rel_tol: float = 1e-10):
-    """Remove degenerate tets and orient the others positively (ldpm.md §1.6).
+    """Remove degenerate tets and orient the others positively (docs/ldpm_geometry.md, 'Tetrahedralization').
 
     A tet is degenerate if |V| < rel_tol · ℓ̄³ with ℓ̄ the mean of its six edge lengths.
     Negatively oriented tets get their local nodes 2 and 3 swapped.
@@ -229,7 +231,8 @@ def _cone_inertia(ax, ay, az, bx, by, bz, cx, cy, cz, vabs):
 
 @numba.njit(cache=True)
 def tessellate_kernel(tet_points, tet_radii):
-    """Facet geometry of every tet (ldpm.md §2.2–2.4, §2.7); row 12 t + k = facet k of tet t.
+    """Facet geometry of every tet (docs/ldpm_geometry.md, 'Tessellation', 'Masses and inertias');
+    row 12 t + k = facet k of tet t.
 
     Args:
         tet_points: (T, 4, 3) float64 coordinates of the four nodes of each tet, mm.
@@ -450,12 +453,13 @@ def tessellate_kernel(tet_points, tet_radii):
 # ----------------------------------------------------------------------------------------------
 
 def build_facets(nodes, tessellation_diameters, tets, *, tet_points=None) -> FacetData:
-    """Build the 12 facets of every tet (ldpm.md §2.2–2.4).
+    """Build the 12 facets of every tet (docs/ldpm_geometry.md, 'Tessellation').
 
     Args:
         nodes: (N, 3) node coordinates, mm (ignored for geometry if ``tet_points`` is given).
         tessellation_diameters: (N,) diameters used by the tessellation, mm (> 0; surface nodes
-            already carry their fictitious 1.1·d0, ldpm.md §2.1). Radius = diameter / 2.
+            already carry their fictitious 1.1·d0, docs/ldpm_geometry.md, 'Tessellation'). Radius =
+            diameter / 2.
         tets: (T, 4) node ids (should be positively oriented, see :func:`clean_tets`; the facet
             geometry itself does not depend on the orientation).
         tet_points: optional (T, 4, 3) coordinates of the tet nodes, mm — e.g. unwrapped periodic
@@ -493,7 +497,8 @@ def build_facets(nodes, tessellation_diameters, tets, *, tet_points=None) -> Fac
 
 
 def cell_properties(facets: FacetData, n_nodes: int, density: float) -> CellData:
-    """Cell volumes, lumped masses and rotational inertias of the nodes (ldpm.md §2.7).
+    """Cell volumes, lumped masses and rotational inertias of the nodes (docs/ldpm_geometry.md,
+    'Masses and inertias').
 
     Args:
         facets: the :class:`FacetData` of the specimen.

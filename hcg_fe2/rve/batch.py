@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: MIT
 """Many periodic RVEs on one geometry realization, each with its own state, updated in one call.
 
-Owns :class:`BatchRVE`, the object an FE² Gauss-point loop calls (homogenization_fe2.md §1.6,
-§2.2): all RVEs share the geometry operators (G, P, ε_V kinematics, sparsity pattern), the
+Owns :class:`BatchRVE`, the object an FE² Gauss-point loop calls (docs/homogenization.md,
+'Per-point contract';
+docs/fe2.md, 'Newton with cut-backs'): all RVEs share the geometry operators (G, P, ε_V kinematics,
+sparsity pattern), the
 elastic factorization and elastic tangent, and one scratch workspace; each keeps its own
 committed/trial state (fluctuations, facet history, tangent, factorization). ``update(E)`` is
 pure per RVE; ``advance``/``revert`` commit or drop the trial states (all, or a subset).

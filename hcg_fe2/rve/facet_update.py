@@ -2,7 +2,8 @@
 """Facet-law driver of the implicit RVE: the LDPM update with a split at ε_N = 0, and its tangent.
 
 Owns how the RVE calls the facet law of ``hcg_fe2.ldpm.facet_law`` over one (large, implicit)
-increment. The law is incremental (ldpm.md §5.5): the tensile branch integrates the effective
+increment. The law is incremental (docs/facet_law.md, 'Update algorithm'): the tensile branch
+integrates the effective
 stress from the stored state, the compressive branch the normal stress
 ``σ_N = σ_N_old + E0 (ε_N − ε_N_old)``. Over the tiny steps of an explicit code a facet that
 closes a crack reaches ε_N = 0 with σ_N ≈ 0; over one large implicit step from an open, damaged

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """Mixed strain/stress control of a periodic RVE and the ready-made loading paths.
 
-Owns (coarse_graining.md §3):
+Owns (docs/homogenization.md, 'Mixed control and loading paths'):
 
 * :class:`MixedControl` — prescribe any subset of the six macro strain components (Mandel) and
   the complementary stress components; the unknown strains are Newton unknowns of the RVE
@@ -199,7 +199,7 @@ def _mask(*strained) -> np.ndarray:
 
 
 def uniaxial_tension(max_strain: float, increments: int, axis=0) -> LoadPath:
-    """ε̄_aa = λ max_strain, all other stresses 0 (coarse_graining.md §3, k = 1)."""
+    """ε̄_aa = λ max_strain, all other stresses 0 (docs/hcg_calibration.md, 'Loading histories')."""
     a = _axis(axis)
     d = np.zeros(6)
     d[a] = require_positive("max_strain", max_strain)

@@ -1,12 +1,12 @@
 # SPDX-License-Identifier: MIT
 """Periodic-RVE operators: DOF map, per-facet G/P operators, ε_V kinematics and sparse assembly.
 
-Owns the linear algebra of the periodic LDPM RVE problem (homogenization_fe2.md §1.2–1.7) on
+Owns the linear algebra of the periodic LDPM RVE problem (docs/homogenization.md) on
 one geometry realization, shared by every RVE (Gauss point) that uses it:
 
 * the periodic DOF map: 6 fluctuation DOFs (w, φ) per master particle, DOF ``6 i + k`` with
   k in (ux, uy, uz, θx, θy, θz); the 3 translations of one particle (``fixed_node``) are fixed
-  (rigid translation; a uniform φ is not a zero-energy mode, homogenization_fe2.md §1.3);
+  (rigid translation; a uniform φ is not a zero-energy mode, docs/homogenization.md, 'The RVE problem');
 * facet strains ``ε = G q + P E`` with ``G = [−B_a, B_b]`` (lever arms on the unwrapped
   image coordinates) and ``P`` the Mandel projection of ``hcg_fe2.ldpm.kinematics``;
 * the tet volumetric strain ``ε_V = (V − V0)/(3 V0)`` from the *total* vertex displacements

@@ -1,16 +1,19 @@
 # SPDX-License-Identifier: MIT
 """The periodic LDPM RVE: implicit equilibrium, homogenized stress and tangent, trial/commit state.
 
-Owns :class:`PeriodicRVESolver` (the per-Gauss-point contract of homogenization_fe2.md §1.8),
+Owns :class:`PeriodicRVESolver` (the per-Gauss-point contract of docs/homogenization.md, 'Per-point
+contract'),
 its options, state, status and response records, and the sparse LU backends:
 
 * ``update(E_new)`` is a pure function of (E_new, committed state): it never writes the
   committed state and returns σ (6, Mandel, symmetrized; the skew part is reported), the
-  consistent tangent C (6 × 6, static condensation §1.7), a status record and the trial state;
+  consistent tangent C (6 × 6, static condensation, docs/homogenization.md, 'Condensed tangent'), a
+  status record and the trial state;
   ``advance()`` commits the trial of the last successful update, ``revert()`` drops it.
   ``update(E, stress_control=(mask, σ*))`` solves for the stress-controlled strains too
   (fluctuation system bordered by the macro rows), which is what mixed control uses.
-* Equilibrium ``r(q; E) = Σ A ℓ Gᵀ t(ε(q, E), ε_V(q, E); hⁿ) = 0`` (§1.3) is solved with the
+* Equilibrium ``r(q; E) = Σ A ℓ Gᵀ t(ε(q, E), ε_V(q, E); hⁿ) = 0`` (docs/homogenization.md, 'The
+RVE problem') is solved with the
   consistent tangent (including ∂σ/∂ε_V · ∂ε_V/∂q) by Newton with a backtracking line search,
   preceded by Anderson-accelerated iterations that reuse the committed factorization (or the
   elastic one, shared by all RVEs of the geometry), and with elastic iterations as the
@@ -445,7 +448,7 @@ class MumpsLU:
 
 
 class PeriodicRVESolver:
-    """One periodic LDPM RVE with committed/trial state (homogenization_fe2.md §1.8).
+    """One periodic LDPM RVE with committed/trial state (docs/homogenization.md, 'Per-point contract').
 
     Args:
         rve: ``PeriodicRVE`` or prebuilt :class:`~hcg_fe2.rve.operators.RVEOperators` (share
@@ -515,7 +518,7 @@ class PeriodicRVESolver:
             stress_control: optional ``(mask, stress)``: (6,) bool mask of stress-controlled
                 components and (6,) prescribed stresses (MPa, used where mask). Their strains
                 are solved for together with the fluctuations (one Newton system bordered by
-                the macro rows, §1.7 blocks), so σ_i = stress_i within
+                the macro rows, the K_Mf/K_fM/K_MM blocks), so σ_i = stress_i within
                 ``options.stress_tolerance``. Used by :class:`~hcg_fe2.rve.mixed.MixedControl`.
 
         Returns:
