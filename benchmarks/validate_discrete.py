@@ -10,6 +10,10 @@ Runs (``--case``):
   at ε = 0.005 … 0.0499 are compared with 148 / 196 / 279 / 357 / 441 / 540 MPa, tolerance 3 %.
   Mass scaling (``--mass-scaling``, default 100) shortens the run; the report gives the largest
   kinetic-to-internal energy ratio so the quasi-static assumption can be judged.
+* ``dogbone_tension`` — ``demos/configs/dogbone_tension.toml`` (dog-bone, 1 mm/s); reports the
+  peak force F and the nominal stress F/(60·50 mm²) of the neck (and F/(50·74 mm²), the area one
+  reference implementation uses); no reference values are shipped, the case passes on the energy
+  balance (< 1 %). ``--duration`` shortens it (config: 0.1 s).
 
 Each case writes ``<outdir>/<case>/report.json`` and ``report.md`` (measured next to reference)
 and ``validation.png``; the run outputs (history.csv, run.json, ...) are in the same folder.
@@ -29,11 +33,12 @@ def main(argv=None):
     from hcg_fe2.log import setup_logging
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--case", choices=["free_vibration", "uniaxial_strain", "all"], default="all")
+    p.add_argument("--case", choices=["free_vibration", "uniaxial_strain", "dogbone_tension", "all"], default="all")
     p.add_argument("--outdir", default="results/validation")
     p.add_argument("--mass-scaling", type=float, default=100.0, help="uniaxial strain only (>= 1)")
     p.add_argument("--duration", type=float, default=None,
-                   help="free vibration only: run length in s (config: 0.1 = 0.01 s ramp + 0.09 s free)")
+                   help="free vibration (config: 0.1 = 0.01 s ramp + 0.09 s free) and dog-bone (config: 0.1 s): "
+                        "run length in s")
     p.add_argument("--report-only", action="store_true", help="re-evaluate finished runs in --outdir")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -44,6 +49,8 @@ def main(argv=None):
         if case == "free_vibration" and args.duration is not None:
             if not args.duration > 0.0101:
                 raise SystemExit(f"--duration = {args.duration} s must exceed the 0.01 s ramp + 4e-5 s release")
+            overrides.append(f"solver.duration={args.duration}")
+        if case == "dogbone_tension" and args.duration is not None:
             overrides.append(f"solver.duration={args.duration}")
         if args.report_only:
             r = evaluate_case(case, Path(args.outdir) / case) if comm.rank == 0 else None

@@ -11,7 +11,8 @@
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_discrete_benchmarks.py``
 # writes results/demo_discrete/<case>/{history.csv, run.json, report.md, validation.png, ...}.
-# ``--quick`` shortens both runs (free vibration to 15 ms, uniaxial strain to ε = 0.015).
+# ``--quick`` runs only the uniaxial-strain case, to ε ≈ 0.001 (initial slope vs ≈ 40.2 GPa; under a
+# minute on one core; the free vibration needs its full 0.1 s to resolve the frequencies).
 from __future__ import annotations
 
 import argparse
@@ -26,18 +27,18 @@ from hcg_fe2.log import setup_logging
 def main(argv=None):
     p = argparse.ArgumentParser(description="discrete LDPM: free vibration and uniaxial strain vs references")
     p.add_argument("--outdir", default="results/demo_discrete")
-    p.add_argument("--quick", action="store_true", help="shortened runs")
+    p.add_argument("--quick", action="store_true", help="uniaxial strain only, to ε ≈ 0.001")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     setup_logging("INFO", comm)
-    cases = {"free_vibration": ["solver.duration=0.015"] if args.quick else [],
-             "uniaxial_strain": ["solver.mass_scaling=100.0"] + (["solver.duration=0.062"] if args.quick else [])}
+    cases = {"uniaxial_strain": ["solver.mass_scaling=100.0", "solver.duration=0.0065", "output.every=20"]} if args.quick \
+        else {"free_vibration": [], "uniaxial_strain": ["solver.mass_scaling=100.0"]}
     for case, overrides in cases.items():
         report = run_case(case, Path(args.outdir) / case, overrides, comm)
         if comm.rank == 0:
             print(markdown(report))
     if comm.rank == 0:
-        print(f"plots: {args.outdir}/free_vibration/validation.png, {args.outdir}/uniaxial_strain/validation.png")
+        print("plots: " + ", ".join(f"{args.outdir}/{case}/validation.png" for case in cases))
 
 
 if __name__ == "__main__":

@@ -17,6 +17,9 @@
 # (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and ``summary.json``. The default macro
 # mesh (element size 50 mm, 42 tetrahedra) and 8 increments keep the demo to a few minutes on 2
 # cores; ``--element-size 25 --steps 15`` is the configuration of the shipped configs.
+# ``--quick`` runs the tension case only, in 2 increments up to QUICK_FRACTION of the top
+# displacement (pre-peak, already nonlinear), and the discrete prism over the same displacement
+# at the same loading rate with mass scaling 100: about a minute on one core.
 from __future__ import annotations
 
 import argparse
@@ -34,20 +37,28 @@ SIZE = (50.0, 50.0, 100.0)
 AREA = SIZE[0] * SIZE[1]
 CASES = {"tension": {"u_max": 0.03, "duration": 0.02},
          "compression": {"u_max": -0.3, "duration": 0.02}}
+#: --quick: fraction of the load path (and of the discrete run) that is computed.
+QUICK_FRACTION = 0.5
+#: --quick: mass scaling of the discrete run (its kinetic energy stays small at this rate).
+QUICK_MASS_SCALING = 100.0
 
 
-def discrete_config(case: str, seed: int) -> dict:
-    """Discrete LDPM prism test with fixed ends matching the FE² config (velocity ramp)."""
+def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0) -> dict:
+    """Discrete LDPM prism test with fixed ends matching the FE² config (velocity ramp).
+
+    ``fraction`` < 1 stops the run at that fraction of the top displacement, at the same rate.
+    """
     c = CASES[case]
     ramp = 0.1 * c["duration"]
     velocity = c["u_max"] / (c["duration"] - ramp / 2)
+    duration = ramp / 2 + fraction * (c["duration"] - ramp / 2)
     fixed = {k: 0.0 for k in ("ux", "uy", "uz", "rx", "ry", "rz")}
     top = dict(fixed)
     top["uz"] = {"type": "velocity_ramp", "velocity": velocity, "ramp_time": ramp}
     return {"title": f"discrete LDPM prism 50x50x100, {case}",
             "specimen": {"generate": {"mix": "benchmark", "shape": "prism", "size": list(SIZE), "seed": seed}},
             "material": {"preset": "A"},
-            "solver": {"duration": c["duration"], "time_step_factor": 0.9},
+            "solver": {"duration": duration, "time_step_factor": 0.9, "mass_scaling": mass_scaling},
             "sets": {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": SIZE[2]}},
             "bc": [{"set": "bottom", **fixed}, {"set": "top", **top}],
             "output": {"every": 100, "progress_every": 0, "fields_every": 0}}
@@ -61,7 +72,12 @@ def main(argv=None):
     p.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
     p.add_argument("--skip-discrete", action="store_true")
     p.add_argument("--seed", type=int, default=0, help="seed of the RVE and of the discrete specimen")
+    p.add_argument("--quick", action="store_true",
+                   help=f"tension only, 2 increments to {QUICK_FRACTION} of the displacement")
     args = p.parse_args(argv)
+    fraction = QUICK_FRACTION if args.quick else 1.0
+    if args.quick:
+        args.cases, args.steps = ["tension"], 2
     comm = MPI.COMM_WORLD
     setup_logging("INFO", comm)
     from hcg_fe2.discrete.run import read_history as read_discrete
@@ -74,6 +90,8 @@ def main(argv=None):
     for case in args.cases:
         overrides = [f"mesh.element_size={args.element_size}", f"load.steps={args.steps}",
                      f"material.rve.seed={args.seed}", "output.checkpoint_every=0"]
+        if args.quick:
+            overrides.append(f"load.path=[{fraction}]")
         cfg = resolve_config(CONFIGS / f"fe2_prism_{case}.toml", overrides)
         comm.barrier()
         t0 = time.perf_counter()
@@ -82,7 +100,8 @@ def main(argv=None):
         res = {"fe2_wall_s": fe2_wall, "fe2_steps": s.steps, "fe2_completed": s.completed,
                "fe2_rve_solves": s.rve_solves, "fe2_active_fraction": s.active_fraction}
         if not args.skip_discrete:
-            dcfg = resolve_discrete(config=discrete_config(case, args.seed))
+            dcfg = resolve_discrete(config=discrete_config(case, args.seed, fraction,
+                                                           QUICK_MASS_SCALING if args.quick else 1.0))
             comm.barrier()
             t0 = time.perf_counter()
             d = run_discrete(dcfg, out / f"discrete_{case}", comm)
@@ -126,7 +145,8 @@ def main(argv=None):
 
     atomic_write_text(out / "summary.json", json.dumps(
         {**results, "parameters": {"element_size_mm": args.element_size, "steps": args.steps, "seed": args.seed,
-                                   "ranks": comm.size}, "versions": versions()}, indent=2))
+                                   "ranks": comm.size, "quick": args.quick, "load_fraction": fraction},
+         "versions": versions()}, indent=2))
     for case, res in results.items():
         line = f"{case}: FE² {res['fe2_wall_s']:.1f} s, peak {res['fe2_peak_MPa']:.2f} MPa"
         if "discrete_wall_s" in res:

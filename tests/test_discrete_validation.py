@@ -117,3 +117,19 @@ def test_uniaxial_strain_cylinder_to_half_a_percent(tmp_path):
 def test_shipped_configs_are_valid(name):
     cfg = resolve_config(ROOT / "demos" / "configs" / f"{name}.toml")
     assert cfg["bc"] and cfg["solver"]["duration"] > 0
+
+
+def test_dogbone_nominal_stress_is_force_over_the_neck_section():
+    """Dog-bone: F and F/(60·50 mm²) are reported (F/(50·74) only for comparison); the shipped
+    plot divides by the neck's 3000 mm²."""
+    from hcg_fe2.discrete.validation import dogbone_response
+
+    u = np.linspace(0.0, 0.05, 11)
+    force = 6000.0 * np.sin(np.pi * u / 0.06)          # peak 6000 N at u = 0.03 mm
+    r = dogbone_response({"top.uz_mm": u, "top.Fz_N": force})
+    assert r["peak_force_N"] == pytest.approx(6000.0, rel=1e-12)
+    assert r["displacement_at_peak_mm"] == pytest.approx(0.03, rel=1e-12)
+    assert r["peak_nominal_stress_MPa"] == pytest.approx(6000.0 / 3000.0, rel=1e-12)
+    assert r["peak_stress_50x74_MPa"] == pytest.approx(6000.0 / 3700.0, rel=1e-12)
+    cfg = resolve_config(ROOT / "demos" / "configs" / "dogbone_tension.toml")
+    assert cfg["output"]["plot"]["y_scale"] == pytest.approx(1.0 / (60.0 * 50.0), rel=1e-12)

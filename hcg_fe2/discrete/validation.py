@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: MIT
-"""Cross-code validation of the discrete solver: the free-vibration and uniaxial-strain benchmarks.
+"""Cross-code validation of the discrete solver: free vibration, uniaxial strain, dog-bone tension.
 
-Owns the reference values of ``data/ldpm-benchmarks`` (README), the post-processing that turns a
-run history into the compared quantities (dominant frequencies, stresses at given strains), the
-reports (``report.json``, ``report.md``) and the validation plots. Used by
+Owns the reference values of the cross-code benchmark (Lale et al. 2026; docs/explicit_dynamics.md,
+'Benchmarks'), the post-processing that turns a run history into the compared quantities
+(dominant frequencies, stresses at given strains, the dog-bone's peak force and nominal stress),
+the reports (``report.json``, ``report.md``) and the validation plots. Used by
 ``benchmarks/validate_discrete.py`` (full runs) and ``demos/demo_discrete_benchmarks.py``.
 """
 from __future__ import annotations
@@ -16,6 +17,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 FREQUENCY_REFERENCE = {"ux": 1409.0, "uy": 1409.0, "uz": 1409.0, "rx": 1409.0, "ry": 1409.0, "rz": 3011.0}
 STRESS_REFERENCE = [(0.005, 148.0), (0.01, 196.0), (0.02, 279.0), (0.03, 357.0), (0.04, 441.0), (0.0499, 540.0)]
+
+#: Dog-bone neck cross-section, mm²: 60 mm wide × 50 mm thick; nominal stress = F / DOGBONE_AREA.
+DOGBONE_AREA = 60.0 * 50.0
+#: The area one reference implementation divides by (50 × 74 mm²); reported only for comparison.
+DOGBONE_AREA_ALTERNATIVE = 50.0 * 74.0
 
 
 #: Frequency band of the structural modes searched for the dominant peak, Hz. The rotations of
@@ -66,6 +72,22 @@ def run_case(case: str, outdir: Path, overrides: list[str], comm) -> dict:
     return evaluate_case(case, outdir, report)
 
 
+def dogbone_response(h: dict) -> dict:
+    """Peak of the dog-bone tension history ``h`` (columns of history.csv).
+
+    F = ``top.Fz_N`` (reaction on the top nodes, N, positive in tension), u = ``top.uz_mm``.
+    Returns the peak force, the top displacement at the peak and the peak nominal stress
+    F/(60·50 mm²) (MPa); ``peak_stress_50x74_MPa`` = F/(50·74 mm²) only to compare with the
+    reference implementation that uses that area.
+    """
+    force = np.asarray(h["top.Fz_N"], float)
+    k = int(np.argmax(force))
+    f_max = float(force[k])
+    return {"peak_force_N": f_max, "displacement_at_peak_mm": float(h["top.uz_mm"][k]),
+            "neck_area_mm2": DOGBONE_AREA, "peak_nominal_stress_MPa": f_max / DOGBONE_AREA,
+            "peak_stress_50x74_MPa": f_max / DOGBONE_AREA_ALTERNATIVE}
+
+
 def evaluate_case(case: str, outdir: Path, report: dict | None = None) -> dict:
     """Compare the history in ``outdir`` with the references; write report.json/.md and the PNG.
 
@@ -102,6 +124,11 @@ def evaluate_case(case: str, outdir: Path, report: dict | None = None) -> dict:
              - np.min(h["internal_work_Nmm"][sel] + h["kinetic_energy_Nmm"][sel])) / max(np.max(w), 1e-300))
         report["passed"] = all(r["pass_2pct"] for r in rows.values())
         _plot_free_vibration(h, outdir / "validation.png", rows)
+    elif case == "dogbone_tension":
+        # no reference values are shipped: report the measured peak (force and nominal stress)
+        report["dogbone"] = dogbone_response(h)
+        report["passed"] = bool(report["max_energy_error"] < 0.01)
+        _plot_dogbone(h, outdir / "validation.png")
     else:
         eps = -h["top.uz_mm"] / 200.0
         sig = -h["top.Fz_N"] / (np.pi * 50.0**2)
@@ -141,6 +168,12 @@ def markdown(r: dict) -> str:
                          f"{100 * x['relative_error']:+.2f} % | {'yes' if x['pass_2pct'] else 'NO'} | "
                          f"{x['peak_near_reference_Hz']:.0f} Hz ({x['peak_near_reference_relative_amplitude']:.2f}) |")
         lines += ["", f"energy drift after release (relative to W_ext): {r['energy_drift_after_release']:.2e}"]
+    elif "dogbone" in r:
+        d = r["dogbone"]
+        lines += [f"peak force {d['peak_force_N']:.1f} N at top displacement {d['displacement_at_peak_mm']:.4f} mm; "
+                  f"nominal stress F/(60·50 mm²) = {d['peak_nominal_stress_MPa']:.3f} MPa "
+                  f"(F/(50·74 mm²) = {d['peak_stress_50x74_MPa']:.3f} MPa, for comparison with codes using that "
+                  f"area); largest energy-balance error {r['max_energy_error']:.2e} (passes below 1 %)"]
     else:
         lines += ["| strain | measured [MPa] | reference [MPa] | error | within 3 % |", "|---|---|---|---|---|"]
         for x in r["stresses"]:
@@ -166,6 +199,25 @@ def _plot_free_vibration(h, path, rows):
     axes[1].plot(h["time_s"] * 1e3, h["corner.rz_rad"] * 1e6)
     axes[1].set_ylabel("corner θ_z [µrad]")
     axes[1].set_xlabel("time [ms]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_dogbone(h, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(h["top.uz_mm"], h["top.Fz_N"] * 1e-3)
+    ax.set_xlabel("top displacement u [mm]")
+    ax.set_ylabel("force F [kN]")
+    right = ax.secondary_yaxis("right", functions=(lambda f: 1e3 * f / DOGBONE_AREA,
+                                                   lambda s: 1e-3 * s * DOGBONE_AREA))
+    right.set_ylabel("nominal stress F/(60·50) [MPa]")
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -1,0 +1,107 @@
+# SPDX-License-Identifier: MIT
+"""Every demo in ``demos/`` runs in its reduced mode (``--quick``) and gives a physical result.
+
+Each case is one entry of :data:`CASES`: the script, its extra arguments, and a check that reads
+the demo's output folder and asserts a physical quantity with a stated tolerance. The demos run
+as subprocesses with this interpreter on one rank (no mpirun). Adding a demo = adding an entry.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pytest
+
+from hcg_fe2.discrete.run import read_history as read_discrete_history
+from hcg_fe2.fe2.run import read_history as read_fe2_history
+from hcg_fe2.ldpm.material import get_material
+
+ROOT = Path(__file__).resolve().parents[1]
+SET_A = get_material("A")
+
+
+@dataclass
+class DemoCase:
+    script: str
+    check: Callable[[Path], None]
+    args: list = field(default_factory=list)
+    timeout_s: float = 300.0
+
+
+def check_geometry(out: Path) -> None:
+    """Placed/target particle volume ≈ 1 (just below, by construction), the facet volumes tile
+    the specimen, and the periodic RVE's tetrahedra tile its cell."""
+    report = json.loads((out / "run.json").read_text())
+    for name, s in report["specimens"].items():
+        ratio = s["placed_particle_volume_mm3"] / s["target_particle_volume_mm3"]
+        print(f"{name}: placed/target particle volume {ratio:.5f}")
+        assert 0.99 <= ratio <= 1.0, f"{name}: placed/target particle volume {ratio:.5f} not in [0.99, 1]"
+        if name == "periodic_rve":
+            assert abs(s["tet_volume_mm3"] / s["volume_mm3"] - 1.0) < 1e-12
+            assert 0.0 < s["max_edge_length_mm"] < 0.5 * s["box_length_mm"]
+        else:
+            assert s["sum_A_l_over_3_rel_error"] < 1e-6, f"{name}: Σ A ℓ/3 ≠ V"
+
+
+def check_fe2_prism(out: Path) -> None:
+    """FE² prism in tension: the first-increment secant modulus is the LDPM macroscopic modulus
+    E = E0(2 + 3α)/(4 + α) within 10 % (the relaxed RVE is a few per cent softer, the fixed ends
+    slightly stiffer), and at the end of the quick path (ε = 1.5e-4, pre-peak) the stress is
+    in the tensile-strength band 0.7–1.3 σt and clearly below the elastic line (the RVEs crack).
+    The discrete LDPM prism over the same displacement lands in the same band."""
+    e_mod = SET_A.macroscopic_young_modulus
+    st = SET_A.tensile_strength
+    h = read_fe2_history(out / "fe2_tension" / "history.csv")
+    eps = h["top.uz_mm"] / 100.0
+    sig = h["top.Fz_N"] / 2500.0
+    secant = sig[0] / eps[0]
+    print(f"FE²: secant modulus {secant:.0f} MPa (E = {e_mod:.0f}), σ = {sig[-1]:.3f} MPa at ε = {eps[-1]:.2e} "
+          f"(σt = {st}, elastic line {e_mod * eps[-1]:.2f} MPa)")
+    assert abs(secant - e_mod) / e_mod < 0.10
+    assert 0.7 * st <= sig[-1] <= 1.3 * st
+    assert sig[-1] < 0.8 * e_mod * eps[-1]
+    d = read_discrete_history(out / "discrete_tension" / "history.csv")
+    s_d = float(np.max(d["top.Fz_N"])) / 2500.0
+    ratio = float(np.max(d["kinetic_energy_Nmm"][d["time_s"] > 0.002] /
+                         np.maximum(d["internal_work_Nmm"][d["time_s"] > 0.002], 1e-300)))
+    print(f"discrete: largest σ = {s_d:.3f} MPa, kinetic/internal ≤ {ratio:.2e}")
+    assert 0.7 * st <= s_d <= 1.3 * st
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["parameters"]["quick"] is True
+
+
+def check_discrete_benchmarks(out: Path) -> None:
+    """Uniaxial strain of the benchmark cylinder to ε ≈ 0.001: initial slope dσ/dε within 3 % of the
+    cross-code ≈ 40.2 GPa, quasi-static (kinetic/internal energy < 2 %), energy-balance error < 1 %."""
+    report = json.loads((out / "uniaxial_strain" / "report.json").read_text())
+    slope = report["initial_slope_MPa"]
+    print(f"uniaxial strain: initial slope {slope:.0f} MPa (reference ≈ 40 200), kinetic/internal "
+          f"≤ {report['max_kinetic_to_internal_ratio_after_ramp']:.2e}, energy error ≤ {report['max_energy_error']:.2e}")
+    assert abs(slope - 40200.0) / 40200.0 < 0.03
+    assert report["max_kinetic_to_internal_ratio_after_ramp"] < 0.02
+    assert report["max_energy_error"] < 0.01
+
+
+CASES = {
+    "geometry": DemoCase("demo_geometry.py", check_geometry),
+    "fe2_prism": DemoCase("demo_fe2_prism.py", check_fe2_prism),
+    "discrete_benchmarks": DemoCase("demo_discrete_benchmarks.py", check_discrete_benchmarks),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_demo_quick(name, tmp_path):
+    case = CASES[name]
+    env = dict(os.environ, MPLBACKEND="Agg",
+               PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    out = tmp_path / name
+    cmd = [sys.executable, str(ROOT / "demos" / case.script), "--quick", "--outdir", str(out), *case.args]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=case.timeout_s)
+    assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
+    case.check(out)
