@@ -2,7 +2,8 @@
 """The periodic LDPM RVE: image particles, periodic Delaunay (one copy per tet), periodic facets.
 
 Owns :class:`PeriodicRVE`, :func:`generate_periodic_rve`, :func:`build_periodic_rve_from_points`
-and the periodic Delaunay :func:`periodic_delaunay` (homogenization_fe2.md §1.4). Does not own
+and the periodic Delaunay :func:`periodic_delaunay` (docs/ldpm_geometry.md, 'Periodic RVE
+geometry'). Does not own
 the particle placement (``hcg_fe2.ldpm.placement``), the mix (``hcg_fe2.geometry.mix``) or the
 facet/cell kernels (``hcg_fe2.ldpm.tessellation``), which it calls.
 
@@ -47,7 +48,7 @@ MIN_BOX_LENGTH_FACTOR = 4.0
 #: The 27 image shifts, (27, 3) int8; index 13 is the zero shift.
 SHIFTS = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)], dtype=np.int8)
 
-#: Local (a, b) node pair of facet k of a tetrahedron (ldpm.md §2.3).
+#: Local (a, b) node pair of facet k of a tetrahedron (docs/ldpm_geometry.md, 'The 12 facets').
 FACET_PAIRS = np.array([[0, 1], [0, 1], [0, 2], [0, 2], [0, 3], [0, 3],
                         [1, 2], [1, 2], [1, 3], [1, 3], [2, 3], [2, 3]], dtype=np.int64)
 
@@ -159,6 +160,20 @@ class PeriodicRVE:
         a, b = self.facets.node_a, self.facets.node_b
         return self.nodes[b] + L * self.facet_shift_b - self.nodes[a] - L * self.facet_shift_a
 
+    def longest_edge(self) -> float:
+        """Longest tetrahedron edge, mm, measured between the unwrapped (image-shifted) vertices.
+
+        Uses the value of the Delaunay run when known; an RVE read from a file recomputes it from
+        ``tet_points()`` (the same edges, so the same number).
+        """
+        if np.isfinite(self.max_edge_length):
+            return float(self.max_edge_length)
+        if self.n_tets == 0:
+            return 0.0
+        p = self.tet_points()
+        edges = p[:, _EDGES[:, 1]] - p[:, _EDGES[:, 0]]
+        return float(np.sqrt(np.max(np.einsum("tei,tei->te", edges, edges))))
+
     def summary(self) -> dict:
         """Counts and volumes a user wants to see after generation."""
         return {
@@ -173,8 +188,10 @@ class PeriodicRVE:
             "particle_volume_fraction": self.placed_particle_volume / self.volume,
             "tet_volume_mm3": float(np.sum(self.facets.volume_signed)),
             "cell_volume_mm3": float(np.sum(self.cells.volume_signed)),
-            "max_edge_length_mm": float(self.max_edge_length),
-            "margin_mm": float(self.margin),
+            "max_edge_length_mm": self.longest_edge(),
+            # the image-layer thickness is a detail of the Delaunay run, not stored in the HDF5
+            # file: null (not NaN, which is not JSON) for an RVE read back from a file
+            "margin_mm": float(self.margin) if np.isfinite(self.margin) else None,
             "removed_degenerate_tets": int(self.n_removed_tets),
             "seed": self.seed,
         }
