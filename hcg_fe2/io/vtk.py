@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import base64
 import os
+import xml.etree.ElementTree as ET
 from typing import Mapping
 from xml.sax.saxutils import quoteattr
 
@@ -245,3 +246,35 @@ def write_tets_vtu(path: str | os.PathLike, nodes, tets, point_data: Mapping | N
     nt = t.shape[0]
     write_vtu(path, nodes, t.ravel(), 4 * np.arange(1, nt + 1), np.full(nt, VTK_TETRA),
               point_data=point_data, cell_data=cell_data, encoding=encoding)
+
+
+_NUMPY_TYPES = {v: k for k, v in _VTK_TYPES.items()}
+
+
+def read_vtu(path) -> dict:
+    """Read a ``.vtu`` written by :func:`write_vtu` (ascii or inline binary).
+
+    Returns:
+        ``{"points": (N, 3), "connectivity", "offsets", "types", "point_data": {...},
+        "cell_data": {...}}``.
+    """
+    def values(da):
+        dtype = _NUMPY_TYPES[da.get("type")]
+        text = (da.text or "").strip()
+        if da.get("format") == "ascii":
+            a = np.array(text.split(), dtype=float).astype(dtype)
+        else:
+            a = np.frombuffer(base64.b64decode(text[12:]), dtype)
+        k = int(da.get("NumberOfComponents", "1"))
+        return a.reshape(-1, k) if k > 1 else a
+
+    try:
+        piece = ET.parse(path).getroot().find("UnstructuredGrid/Piece")
+    except (OSError, ET.ParseError) as err:
+        raise InputError(f"cannot read VTU file {path}: {err}") from None
+    out = {"points": values(piece.find("Points/DataArray")).reshape(-1, 3)}
+    out.update({da.get("Name"): values(da) for da in piece.find("Cells")})
+    for key, tag in (("point_data", "PointData"), ("cell_data", "CellData")):
+        node = piece.find(tag)
+        out[key] = {da.get("Name"): values(da) for da in ([] if node is None else node)}
+    return out
