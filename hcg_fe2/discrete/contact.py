@@ -298,8 +298,11 @@ class PlateContact(Attachment):
         self.k_t = p.tangential_penalty_ratio * self.k_n
         if np.any(~(self.k_n > 0.0)):
             raise InputError(f"plate {p.name!r}: a candidate node has no facet stiffness")
-        self._x0 = np.ascontiguousarray(part.x0[self.nodes])
-        self.state = ContactState.initial(self._x0 - (self._c + d0))
+        # positions relative to the face centre, X − c + (u − d): the gap is then computed from
+        # small numbers (round-off ~ ε|u| instead of ε|X|, which matters for penetrations of µm)
+        self._rel0 = np.ascontiguousarray(part.x0[self.nodes] - self._c)
+        self._origin = np.zeros(3)
+        self.state = ContactState.initial(self._rel0 - d0)
         self._n_local = part.n_local_nodes
         self._external = 0.0                     # rank-local trapezoidal Σ F·Δd
         self._previous = _Record(time=0.0, displacement=d0, force=np.zeros(3), n_contact=0, max_penetration=0.0)
@@ -316,8 +319,8 @@ class PlateContact(Attachment):
     # ------------------------------------------------------------------ mechanics
     def add_forces(self, time: float, u, theta, out) -> None:
         d = self.plate.displacement(time)
-        x = self._x0 + u[self.nodes]
-        f = contact_forces(x, self._c + d, self._n, self._a1, self._a2, self._h, self.k_n, self.k_t,
+        x = self._rel0 + (u[self.nodes] - d)
+        f = contact_forces(x, self._origin, self._n, self._a1, self._a2, self._h, self.k_n, self.k_t,
                            self.plate.friction, self.state)
         out[self.nodes, :3] -= f                  # f_int sign; candidate rows are distinct
         force = f.sum(axis=0)
@@ -376,10 +379,14 @@ class PlateContact(Attachment):
             out[k] = np.concatenate([g[1][k] for g in gathered])[order]
         external = self.comm.allreduce(self._external, op=MPI.SUM)
         out["external_work"] = np.array([external])
-        for label, rec in (("current", self._current), ("reported", self._reported)):
-            out[f"{label}_record"] = np.concatenate([
-                [rec.time], rec.displacement, self.comm.allreduce(rec.force, op=MPI.SUM),
-                [self.comm.allreduce(rec.n_contact, op=MPI.SUM), self.comm.allreduce(rec.max_penetration, op=MPI.MAX)]])
+        # the current level is a function of the per-node state: summed in node-id order, so the
+        # arrays do not depend on the partition; the reported level is reduced once
+        cur = self._current
+        out["current_record"] = np.concatenate([[cur.time], cur.displacement, out["force"].sum(axis=0), [0.0, 0.0]])
+        rep = self._reported
+        out["reported_record"] = np.concatenate([
+            [rep.time], rep.displacement, self.comm.allreduce(rep.force, op=MPI.SUM),
+            [self.comm.allreduce(rep.n_contact, op=MPI.SUM), self.comm.allreduce(rep.max_penetration, op=MPI.MAX)]])
         out["advanced"] = np.array([float(self._advanced)])
         return out
 
