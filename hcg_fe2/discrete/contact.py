@@ -277,8 +277,13 @@ class PlateContact(Attachment):
         rel = x0 - self._c
         g0 = rel @ self._n
         cap = p.capture_distance
+        # pairing fixed at set-up (small displacements): a node belongs to the footprint if its
+        # reference position does. Testing the current position instead lets nodes on the
+        # footprint's edge (e.g. a plate as wide as the beam) switch their penetrated spring on
+        # and off as they vibrate sideways, which feeds energy in and goes unstable.
+        edge = 1e-9 * max(float(np.max(self._h)), 1.0)
         cand = ((part.diameters[:own] == 0.0) & (np.abs(g0) <= cap)
-                & (np.abs(rel @ self._a1) <= self._h[0] + cap) & (np.abs(rel @ self._a2) <= self._h[1] + cap))
+                & (np.abs(rel @ self._a1) <= self._h[0] + edge) & (np.abs(rel @ self._a2) <= self._h[1] + edge))
         self.nodes = np.nonzero(cand)[0].astype(np.int64)
         self.node_ids = part.node_original[self.nodes]
         self.n_global = self.comm.allreduce(int(self.nodes.size), op=MPI.SUM)
@@ -302,6 +307,7 @@ class PlateContact(Attachment):
         # small numbers (round-off ~ ε|u| instead of ε|X|, which matters for penetrations of µm)
         self._rel0 = np.ascontiguousarray(part.x0[self.nodes] - self._c)
         self._origin = np.zeros(3)
+        self._unbounded = np.full(2, np.inf)  # the footprint was applied when choosing the nodes
         self.state = ContactState.initial(self._rel0 - d0)
         self._n_local = part.n_local_nodes
         self._external = 0.0                     # rank-local trapezoidal Σ F·Δd
@@ -320,7 +326,7 @@ class PlateContact(Attachment):
     def add_forces(self, time: float, u, theta, out) -> None:
         d = self.plate.displacement(time)
         x = self._rel0 + (u[self.nodes] - d)
-        f = contact_forces(x, self._origin, self._n, self._a1, self._a2, self._h, self.k_n, self.k_t,
+        f = contact_forces(x, self._origin, self._n, self._a1, self._a2, self._unbounded, self.k_n, self.k_t,
                            self.plate.friction, self.state)
         out[self.nodes, :3] -= f                  # f_int sign; candidate rows are distinct
         force = f.sum(axis=0)
@@ -415,3 +421,8 @@ class PlateContact(Attachment):
                                  force=rep[4:7].copy() if first else np.zeros(3),
                                  n_contact=int(rep[7]) if first else 0, max_penetration=float(rep[8]))
         self._advanced = bool(arrays["advanced"][0])
+
+
+def plate_attachments(tables) -> list:
+    """One :class:`PlateContact` per validated ``[[plate]]`` table."""
+    return [PlateContact(p) for p in plates_from_config(tables)]

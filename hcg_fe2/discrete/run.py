@@ -65,11 +65,13 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     cfg = load_toml(path) if config is None else config
     cfg = apply_overrides(cfg, overrides)
     check_schema(cfg, SCHEMA)
+    if cfg.get("plate") and "bc" not in cfg:
+        cfg["bc"] = []  # plates alone may support and load the specimen
     for key in ("specimen", "material", "solver", "sets", "bc"):
         if key not in cfg:
             raise InputError(f"missing [{key}] in the run configuration"
                              + (" (boundary conditions: at least one [[bc]] table)" if key == "bc" else ""))
-    if not cfg["bc"]:
+    if not cfg["bc"] and not cfg.get("plate"):
         raise InputError("missing boundary conditions: at least one [[bc]] table is required")
     spec = cfg["specimen"]
     sources = [k for k in ("file", "workbench", "generate") if k in spec]
@@ -203,7 +205,7 @@ class DiscreteRun:
         if cfg.get("plate"):
             from hcg_fe2.discrete.contact import plate_attachments
 
-            self.attachments += plate_attachments(cfg["plate"], self.part)
+            self.attachments += plate_attachments(cfg["plate"])
         solver = cfg["solver"]
         self.solver = ExplicitSolver(
             self.part, self.material, dofs, self.sets, time_step=solver.get("time_step"),
@@ -223,6 +225,9 @@ class DiscreteRun:
             self.columns += [f"{name}.{k}" for k in ("Fx_N", "Fy_N", "Fz_N", "Mx_Nmm", "My_Nmm", "Mz_Nmm")]
         self.attachment_columns = [k for a in self.attachments for k in a.history()]
         self.columns += self.attachment_columns
+        self.driven_plates = [a for a in self.attachments if getattr(getattr(a, "plate", None), "motion", None)]
+        if self.driven_plates:
+            self.columns.append("driven_plates.load_N")
         self.columns += ["external_work_Nmm", "internal_work_Nmm", "kinetic_energy_Nmm", "damping_work_Nmm",
                          "dissipated_energy_Nmm", "energy_error"]
         self.rows: list = []
@@ -233,8 +238,13 @@ class DiscreteRun:
         row = [s.report_time]
         for name in self.sets:
             row += list(s.set_displacement(name)) + list(s.set_reactions(name))
+        values = {}
         for a in self.attachments:
-            row += list(a.history().values())
+            values.update(a.history())
+        row += list(values.values())
+        if self.driven_plates:  # total load of the driven plates along their normals (N, > 0 pressing)
+            row.append(sum(float(np.dot([values[f"{a.name}.F{c}_N"] for c in "xyz"], a.plate.normal))
+                           for a in self.driven_plates))
         e = s.energies()
         row += [e.external_work, e.internal_work, e.kinetic, e.damping_work, e.dissipated, e.balance_error]
         self.rows.append(row)
