@@ -412,7 +412,7 @@ def test_runner_outputs_and_restart(tmp_path):
     h = read_history(tmp_path / "full" / "history.csv")
     assert h["top.Fz_N"][-1] > 0 and np.all(np.diff(h["top.uz_mm"]) > 0)
     part = run(copy.deepcopy(_cfg(0, 2)), tmp_path / "rs", COMM, max_steps=3)
-    assert not part.completed and (tmp_path / "rs" / "checkpoint" / "state.pkl").is_file()
+    assert not part.completed and (tmp_path / "rs" / "checkpoint" / "checkpoint.npz").is_file()
     rest = run(copy.deepcopy(_cfg(0, 2)), tmp_path / "rs", COMM, restart=True)
     assert rest.completed and rest.steps == 6
     g = read_history(tmp_path / "rs" / "history.csv")

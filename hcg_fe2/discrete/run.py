@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
-from hcg_fe2.errors import InputError
+from hcg_fe2.errors import InputError, require_positive, require_range
 
 log = logging.getLogger(__name__)
 
@@ -83,29 +84,29 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
         from hcg_fe2.geometry.mix import mix_from_config
         from hcg_fe2.geometry.shapes import make_shape
 
+        from hcg_fe2.geometry.specimen import _surface_area, check_generation_size
+
         g = spec["generate"]
-        mix_from_config(g.get("mix", "benchmark"))
-        make_shape(g.get("shape", "prism"), g.get("size"))
+        mix = mix_from_config(g.get("mix", "benchmark"))
+        shape = make_shape(g.get("shape", "prism"), g.get("size"))
+        check_generation_size(mix, shape.volume(), _surface_area(shape), g.get("surface_spacing"),
+                              hint="generate it with hcg-fe2 generate --force and give specimen.file")
     _material(cfg)  # validates preset and fields
     solver = cfg["solver"]
     if "duration" not in solver:
         raise InputError("missing solver.duration (s)")
-    if not float(solver["duration"]) > 0:
-        raise InputError(f"solver.duration = {solver['duration']!r} must be > 0 s")
-    factor = float(solver.get("time_step_factor", 0.9))
-    if not 0.0 < factor <= 1.0:
-        raise InputError(f"solver.time_step_factor = {factor!r} must lie in (0, 1]")
-    if "time_step" in solver and not float(solver["time_step"]) > 0:
-        raise InputError(f"solver.time_step = {solver['time_step']!r} must be > 0 s")
-    if not float(solver.get("damping", 0.0)) >= 0:
-        raise InputError(f"solver.damping = {solver['damping']!r} must be >= 0 1/s")
-    if not float(solver.get("mass_scaling", 1.0)) >= 1.0:
-        raise InputError(f"solver.mass_scaling = {solver['mass_scaling']!r} must be >= 1")
+    require_positive("solver.duration", solver["duration"], "s")
+    require_range("solver.time_step_factor", solver.get("time_step_factor", 0.9), 0.0, 1.0, low_open=True)
+    if "time_step" in solver:
+        require_positive("solver.time_step", solver["time_step"], "s")
+    require_range("solver.damping", solver.get("damping", 0.0), 0.0, math.inf, high_open=True, unit="1/s")
+    require_range("solver.mass_scaling", solver.get("mass_scaling", 1.0), 1.0, math.inf, high_open=True)
     sets = cfg["sets"]
     if not isinstance(sets, dict) or not sets:
         raise InputError("[sets] must define at least one node set, e.g. [sets.bottom] plane = 'z', value = 0")
     for name, s in sets.items():
         check_schema(s, _SET_SCHEMA, f"sets.{name}")
+        _check_node_set(name, s)
     for kind in ("bc", "load"):
         for i, item in enumerate(cfg.get(kind, [])):
             if "set" not in item:
@@ -123,6 +124,45 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
         if key in out and not (isinstance(out[key], int) and out[key] >= 0):
             raise InputError(f"output.{key} = {out[key]!r} must be an integer number of steps >= 0")
     return cfg
+
+
+def _number(name: str, value, shape=()) -> np.ndarray:
+    """``value`` as a finite float array of ``shape``, else InputError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != tuple(shape) or not np.all(np.isfinite(arr)):
+        what = "a finite number" if not shape else f"an array of {' × '.join(map(str, shape))} finite numbers"
+        raise InputError(f"{name} = {value!r} must be {what} (mm)")
+    return arr
+
+
+def _check_node_set(name: str, s) -> None:
+    """Types of the numeric entries of a node set (the selection itself needs the specimen)."""
+    if not isinstance(s, dict):
+        raise InputError(f"sets.{name} must be a table")
+    if "tolerance" in s:
+        require_range(f"sets.{name}.tolerance", s["tolerance"], 0.0, math.inf, high_open=True, unit="mm")
+    if "plane" in s:
+        if s["plane"] not in ("x", "y", "z"):
+            raise InputError(f"sets.{name}.plane = {s['plane']!r} must be one of x, y, z")
+        if "value" not in s:
+            raise InputError(f"sets.{name} needs a value (mm, 'max' or 'min')")
+        if s["value"] not in ("max", "min"):
+            if isinstance(s["value"], (bool, str)):
+                raise InputError(f"sets.{name}.value = {s['value']!r} must be a number (mm), 'max' or 'min'")
+            _number(f"sets.{name}.value", s["value"])
+    if "box" in s:
+        _number(f"sets.{name}.box", s["box"], (2, 3))
+    if "nearest" in s:
+        _number(f"sets.{name}.nearest", s["nearest"], (3,))
+    if "cylinder_surface" in s:
+        c = s["cylinder_surface"]
+        if not isinstance(c, dict) or "radius" not in c:
+            raise InputError(f"sets.{name}.cylinder_surface must be a table with axis, center, radius")
+        require_positive(f"sets.{name}.cylinder_surface.radius", c["radius"], "mm")
+        _number(f"sets.{name}.cylinder_surface.center", c.get("center", [0.0, 0.0]), (2,))
 
 
 def _material(cfg):
@@ -187,6 +227,7 @@ class DiscreteRun:
             density_scaling=float(solver.get("mass_scaling", 1.0)))
         self.setup_time = time.perf_counter() - t0
         self.duration = float(solver["duration"])
+        self._check_time_step(solver)
         self.n_steps = int(np.ceil(self.duration / self.solver.dt - 1e-9))
         out = cfg.get("output", {})
         self.every = int(out.get("every", max(1, self.n_steps // 500)))
@@ -200,6 +241,21 @@ class DiscreteRun:
         self.columns += ["external_work_Nmm", "internal_work_Nmm", "kinetic_energy_Nmm", "damping_work_Nmm",
                          "dissipated_energy_Nmm", "energy_error"]
         self.rows: list = []
+
+    def _check_time_step(self, solver: dict) -> None:
+        """Refuse a given Δt above the stability bound and a Δt that is not shorter than the run
+        (both known only once the specimen is distributed; checked before any step or output)."""
+        s = self.solver
+        bound = s.stable.dt_critical
+        if "time_step" in solver and s.dt > bound:
+            raise InputError(f"solver.time_step = {s.dt:.4e} s exceeds the stability bound {bound:.4e} s of this "
+                             "specimen and material (central differences would diverge); use a smaller time_step "
+                             "or omit it for time_step_factor × the bound")
+        if s.dt >= self.duration:
+            scaling = float(solver.get("mass_scaling", 1.0))
+            raise InputError(f"time step Δt = {s.dt:.4e} s (mass_scaling = {scaling:g}) is not shorter than "
+                             f"solver.duration = {self.duration:.4e} s: lower solver.mass_scaling or "
+                             "solver.time_step, or lengthen solver.duration")
 
     # ------------------------------------------------------------------ history
     def record(self) -> list:
@@ -223,23 +279,27 @@ class DiscreteRun:
 
     # ------------------------------------------------------------------ checkpoint
     def _checkpoint_dir(self) -> Path:
-        return self.outdir / "checkpoint"
+        from hcg_fe2.io.checkpoint import CHECKPOINT_FOLDER
+
+        return self.outdir / CHECKPOINT_FOLDER
 
     _NODE_ARRAYS = ("u", "theta", "velocity", "f_int", "_previous_external", "_previous_q")
     _STATE_FIELDS = ("strain", "stress", "max_normal_strain", "max_shear_strain", "internal_work",
                      "dissipated_energy", "crack_opening")
 
-    def save_checkpoint(self) -> None:
-        """Write the solver state in specimen (global) ordering: one file, any number of ranks.
+    #: Other components that carry state (collective ``checkpoint_arrays() -> dict`` returning
+    #: global arrays on rank 0, and ``restore_arrays(arrays: dict)`` on every rank); their
+    #: arrays are stored in the same atomic checkpoint file under their own names.
+    checkpoint_components: tuple = ()
 
-        Nodal arrays are indexed by specimen node id, facet states by specimen facet row, and the
-        rank-local energy sums are reduced, so a restart may use another partition (or another
-        number of ranks); the continued history then equals the uninterrupted one to round-off
-        (bitwise when the partition is the same).
+    def checkpoint_arrays(self) -> dict | None:
+        """The solver state as named arrays in specimen (global) ordering (collective).
+
+        Nodal arrays (``node_*``) are indexed by specimen node id, facet states (``facet_*``) by
+        specimen facet row, and the rank-local energy sums are reduced, so a restart may use
+        another partition (or another number of ranks). Returns the dict on rank 0, None elsewhere.
         """
         from mpi4py import MPI
-
-        from hcg_fe2.io.atomic import atomic_open, atomic_path
 
         s, part, comm = self.solver, self.part, self.comm
         own = slice(0, part.n_owned_nodes)
@@ -251,45 +311,91 @@ class DiscreteRun:
                                         s._snapshot.damping, s._snapshot.kinetic, s._snapshot.internal,
                                         s._snapshot.dissipated]), op=MPI.SUM)
         gathered = comm.gather((part.node_original[own], nodes, part.facets.global_row, facets), root=0)
-        if comm.rank == 0:
-            ids = np.concatenate([g[0] for g in gathered])
-            rows = np.concatenate([g[2] for g in gathered])
-            out = {}
-            for name in nodes:
-                first = gathered[0][1][name]
-                arr = np.zeros((part.n_nodes_global,) + first.shape[1:])
-                arr[ids] = np.concatenate([g[1][name] for g in gathered])
-                out[f"node_{name}"] = arr
-            for name in facets:
-                first = gathered[0][3][name]
-                arr = np.zeros((12 * part.n_tets_global,) + first.shape[1:])
-                arr[rows] = np.concatenate([g[3][name] for g in gathered])
-                out[f"facet_{name}"] = arr
-            out["sums"] = sums
-            out["scalars"] = np.array([s.time, s.step_count, s.dt, s._snapshot.time])
-            d = self._checkpoint_dir()
-            d.mkdir(parents=True, exist_ok=True)
-            with atomic_path(d / "state.npz") as tmp:
-                with open(tmp, "wb") as fh:
-                    np.savez(fh, **out)
-            with atomic_open(d / "manifest.json", "w") as fh:
-                json.dump({"step": s.step_count, "time": s.time, "ranks": comm.size,
-                           "history_rows": len(self.rows), "rows": self.rows}, fh)
-        comm.barrier()
+        extra = [c.checkpoint_arrays() for c in self.checkpoint_components]
+        if comm.rank != 0:
+            return None
+        ids = np.concatenate([g[0] for g in gathered])
+        rows = np.concatenate([g[2] for g in gathered])
+        out = {}
+        for name in nodes:
+            first = gathered[0][1][name]
+            arr = np.zeros((part.n_nodes_global,) + first.shape[1:])
+            arr[ids] = np.concatenate([g[1][name] for g in gathered])
+            out[f"node_{name}"] = arr
+        for name in facets:
+            first = gathered[0][3][name]
+            arr = np.zeros((12 * part.n_tets_global,) + first.shape[1:])
+            arr[rows] = np.concatenate([g[3][name] for g in gathered])
+            out[f"facet_{name}"] = arr
+        out["sums"] = sums
+        out["scalars"] = np.array([s.time, s.step_count, s.dt, s._snapshot.time])
+        for arrays in extra:
+            clash = set(arrays) & set(out)
+            if clash:
+                raise RuntimeError(f"checkpoint array names used twice: {sorted(clash)}")
+            out.update(arrays)
+        return out
 
-    def load_checkpoint(self) -> None:
-        """Restore the state written by :meth:`save_checkpoint` (any partition)."""
-        from hcg_fe2.discrete.explicit import _Snapshot
+    def save_checkpoint(self) -> None:
+        """Write :meth:`checkpoint_arrays` and the history rows as one atomic file (collective)."""
+        from hcg_fe2.io.checkpoint import write_checkpoint
 
-        d = self._checkpoint_dir()
-        manifest = self.comm.bcast(json.loads((d / "manifest.json").read_text()) if self.comm.rank == 0 else None)
-        z = np.load(d / "state.npz")
-        s, part = self.solver, self.part
-        if z["node_u"].shape[0] != part.n_nodes_global or z["facet_stress"].shape[0] != 12 * part.n_tets_global:
-            raise InputError(f"checkpoint in {d} does not match this specimen (node/facet counts differ)")
-        sc = z["scalars"]
+        arrays = self.checkpoint_arrays()
+        if self.comm.rank == 0:
+            s = self.solver
+            write_checkpoint(self.outdir, arrays, {"kind": "discrete", "step": s.step_count, "time": s.time,
+                                                   "ranks": self.comm.size, "history_rows": len(self.rows),
+                                                   "rows": self.rows})
+        self.comm.barrier()
+
+    def _read_checked_checkpoint(self):
+        """(arrays, manifest) after the consistency checks; InputError naming the file otherwise."""
+        from hcg_fe2.io.checkpoint import checkpoint_file, read_checkpoint
+
+        path = checkpoint_file(self.outdir)
+        arrays, manifest = read_checkpoint(self.outdir, ("node_u", "facet_stress", "scalars", "sums"),
+                                           ("step", "history_rows", "rows"))
+        part, s = self.part, self.solver
+        if arrays["node_u"].shape[0] != part.n_nodes_global or arrays["facet_stress"].shape[0] != 12 * part.n_tets_global:
+            raise InputError(f"checkpoint {path} does not match this specimen (node/facet counts differ)")
+        sc = arrays["scalars"]
+        if int(sc[1]) != int(manifest["step"]):
+            raise InputError(f"checkpoint {path}: state of step {int(sc[1])}, manifest of step {manifest['step']}: "
+                             "refusing to restart from an inconsistent checkpoint")
+        if manifest["rows"] and float(manifest["rows"][-1][0]) > float(sc[0]) * (1 + 1e-12) + 1e-300:
+            raise InputError(f"checkpoint {path}: history rows go beyond the state time {sc[0]} s")
         if abs(float(sc[2]) - s.dt) > 1e-9 * s.dt:
             raise InputError(f"checkpoint time step {sc[2]} s differs from this run's {s.dt} s; keep the same config")
+        return arrays, manifest
+
+    def load_checkpoint(self) -> None:
+        """Restore the state written by :meth:`save_checkpoint` (any partition; collective).
+
+        Rank 0 checks the file first and every rank gets the same verdict, so a bad checkpoint
+        is one clean InputError on all ranks.
+        """
+        error, arrays, manifest = None, None, None
+        if self.comm.rank == 0:
+            try:
+                arrays, manifest = self._read_checked_checkpoint()
+            except InputError as err:
+                error = str(err)
+        error = self.comm.bcast(error, root=0)
+        if error is not None:
+            raise InputError(error)
+        if self.comm.rank != 0:
+            arrays, manifest = self._read_checked_checkpoint()
+        self.restore_arrays(arrays)
+        for c in self.checkpoint_components:
+            c.restore_arrays(arrays)
+        self.rows = [list(r) for r in manifest["rows"]]
+
+    def restore_arrays(self, z: dict) -> None:
+        """Set the solver state from :meth:`checkpoint_arrays` output (this rank's part)."""
+        from hcg_fe2.discrete.explicit import _Snapshot
+
+        s, part = self.solver, self.part
+        sc = z["scalars"]
         # the stability bound of another partition differs by round-off: continue with the run's step
         s.dt = float(sc[2])
         ids, rows = part.node_original, part.facets.global_row
@@ -309,7 +415,6 @@ class DiscreteRun:
                                 q=z["node_snapshot_q"][ids].copy(), reaction=z["node_snapshot_reaction"][ids].copy())
         # snapshot energies are global sums held by rank 0; the facet-based ones are recomputed
         # locally at the next step, so only rank 0 carries the (already reduced) values
-        self.rows = [list(r) for r in manifest["rows"]]
 
     # ------------------------------------------------------------------ fields
     def open_fields(self):
@@ -422,6 +527,8 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD if comm is None else comm
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0):
+        raise InputError(f"--max-steps = {max_steps!r} must be an integer >= 0")
     outdir = Path(outdir)
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)

@@ -11,7 +11,7 @@ reports on rank 0, checkpoints/restart, and the output files of a run folder:
   versions;
 * ``fields.xdmf`` — displacement (P1) and cell averages (DG0) of stress, strain and the
   material's indicators (damage, active, indicator, RVE dissipation...);
-* ``load_displacement.png``; ``checkpoint/`` (``state.pkl`` + ``manifest.json``, partition
+* ``load_displacement.png``; ``checkpoint/checkpoint.npz`` (one atomic file, partition
   independent: nodes by input index, Gauss points by global cell).
 
 :func:`add_subparser` registers the ``fe2`` subcommand on the ``hcg-fe2`` parser.
@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import logging
-import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,6 @@ import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
-from hcg_fe2.io.results import json_default
 
 log = logging.getLogger(__name__)
 
@@ -397,8 +395,8 @@ class FE2Run:
         return out
 
     def save_checkpoint(self) -> None:
-        """Committed state in partition-independent form (collective)."""
-        from hcg_fe2.io.atomic import atomic_open, atomic_path
+        """Committed state in partition-independent form, one atomic file (collective)."""
+        from hcg_fe2.io.checkpoint import pickled, write_checkpoint
 
         p, s = self.problem, self.solver
         n_own = p.V.dofmap.index_map.size_local
@@ -414,41 +412,55 @@ class FE2Run:
             for gi, items in points:
                 for c, it in zip(gi, items):
                     by_cell[int(c)] = it
-            d = self.outdir / "checkpoint"
-            d.mkdir(parents=True, exist_ok=True)
-            with atomic_path(d / "state.pkl") as tmp:
-                with open(tmp, "wb") as fh:
-                    pickle.dump({"u": uu, "points": by_cell}, fh, protocol=4)
-            with atomic_open(d / "manifest.json", "w") as fh:
-                json.dump({"step": len(s.records), "load_factor": s.load_factor, "increment": s.increment,
-                           "segment": self.segment, "ranks": self.comm.size, "rows": self.rows,
-                           "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
-                           "attempts": s.total_attempts, "cutbacks": s.total_cutbacks,
-                           "cells": self.macro_mesh.n_cells}, fh, default=json_default)
+            write_checkpoint(self.outdir, {"u": uu, "points": pickled(by_cell)},
+                             {"kind": "fe2", "step": len(s.records), "load_factor": s.load_factor,
+                              "increment": s.increment, "segment": self.segment, "ranks": self.comm.size,
+                              "history_rows": len(self.rows), "rows": self.rows,
+                              "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
+                              "attempts": s.total_attempts, "cutbacks": s.total_cutbacks,
+                              "cells": self.macro_mesh.n_cells})
         self.comm.barrier()
 
-    def load_checkpoint(self) -> None:
-        """Restore the state written by :meth:`save_checkpoint` (any partition)."""
-        from hcg_fe2.fe2.newton import StepRecord
+    def _read_checked_checkpoint(self):
+        from hcg_fe2.io.checkpoint import checkpoint_file, read_checkpoint
 
-        d = self.outdir / "checkpoint"
-        if self.comm.rank == 0:
-            manifest = json.loads((d / "manifest.json").read_text())
-        else:
-            manifest = None
-        manifest = self.comm.bcast(manifest, root=0)
+        path = checkpoint_file(self.outdir)
+        arrays, manifest = read_checkpoint(
+            self.outdir, ("u", "points"),
+            ("step", "load_factor", "increment", "segment", "rows", "history_rows", "elapsed_s", "attempts",
+             "cutbacks", "cells"))
         if manifest["cells"] != self.macro_mesh.n_cells:
-            raise InputError(f"checkpoint in {d} has {manifest['cells']} cells, this mesh {self.macro_mesh.n_cells}: "
+            raise InputError(f"checkpoint {path} has {manifest['cells']} cells, this mesh {self.macro_mesh.n_cells}: "
                              "keep the same configuration")
-        with open(d / "state.pkl", "rb") as fh:
-            data = pickle.load(fh)
+        if int(manifest["step"]) != len(manifest["rows"]):
+            raise InputError(f"checkpoint {path}: step {manifest['step']} but {len(manifest['rows'])} history rows: "
+                             "refusing to restart from an inconsistent checkpoint")
+        return arrays, manifest
+
+    def load_checkpoint(self) -> None:
+        """Restore the state written by :meth:`save_checkpoint` (any partition; collective)."""
+        from hcg_fe2.fe2.newton import StepRecord
+        from hcg_fe2.io.checkpoint import unpickled
+
+        error, arrays, manifest = None, None, None
+        if self.comm.rank == 0:
+            try:
+                arrays, manifest = self._read_checked_checkpoint()
+            except InputError as err:
+                error = str(err)
+        error = self.comm.bcast(error, root=0)
+        if error is not None:
+            raise InputError(error)
+        if self.comm.rank != 0:
+            arrays, manifest = self._read_checked_checkpoint()
         p, s = self.problem, self.solver
         idx = self._node_input_index()
-        p.u.x.array[:] = data["u"][idx].ravel()
+        p.u.x.array[:] = arrays["u"][idx].ravel()
         p.u.x.scatter_forward()
         p.u_committed = p.u.x.array.copy()
-        p.material.restore_points([data["points"][int(c)] for c in p.global_index])
-        del data
+        points = unpickled(arrays["points"])
+        p.material.restore_points([points[int(c)] for c in p.global_index])
+        del arrays, points
         s.load_factor = float(manifest["load_factor"])
         s.increment = manifest["increment"]
         s.total_attempts, s.total_cutbacks = int(manifest["attempts"]), int(manifest["cutbacks"])
@@ -474,6 +486,8 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD if comm is None else comm
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0):
+        raise InputError(f"--max-steps = {max_steps!r} must be an integer >= 0")
     outdir = Path(outdir)
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)
@@ -545,5 +559,9 @@ def add_subparser(sub) -> None:
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration entry, e.g. --set load.steps=20 (repeatable)")
     f.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
-    f.add_argument("--max-steps", type=int, default=None, help="stop after this many increments (testing)")
+    from hcg_fe2.cli import steps_argument
+
+    f.add_argument("--max-steps", type=steps_argument, default=None, help="stop after this many increments (testing)")
+    f.add_argument("--force", action="store_true",
+                   help="restart even with --set/config changes that alter the physics")
     f.set_defaults(func=cmd_fe2)
