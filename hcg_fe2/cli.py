@@ -1,20 +1,29 @@
 # SPDX-License-Identifier: MIT
 """The ``hcg-fe2`` command line: generate, import-workbench, info, export-vtk, run, rve, fe2, cg-calibrate.
 
-Owns argument parsing and the printed summaries; the work is done by library functions.
-Every subcommand validates its input before any work and exits with status 2 and a one-line
-message naming the bad parameter on an :class:`~hcg_fe2.errors.InputError`.
+Owns argument parsing, the printed summaries and how a command fails; the work is done by
+library functions. Every subcommand validates its input before any work. A failure prints one
+line ``hcg-fe2 COMMAND: error: ...`` (no traceback unless ``--debug``) and exits with status 2
+for bad input (:class:`~hcg_fe2.errors.InputError`) or 1 for any other failure; an output folder
+the command created is removed. Under MPI an error on some ranks only aborts the whole job
+(:mod:`hcg_fe2.parallel`).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
+import traceback
 from pathlib import Path
 
 from hcg_fe2 import __version__
+from hcg_fe2 import parallel
 from hcg_fe2.errors import InputError
+
+#: Accepted ``--log-level`` values (case-insensitive).
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
 def _load_mix(value: str):
@@ -25,8 +34,12 @@ def _load_mix(value: str):
 
 def _print_summary(spec, wall: float, out: Path | None) -> None:
     s = spec.summary()
-    lines = [f"particles: {s['particles']}", f"nodes: {s['nodes']} ({s['surface_nodes']} surface)",
-             f"tets: {s['tets']}", f"facets: {s['facets']}"]
+    if "nodes" in s:
+        lines = [f"particles: {s['particles']}", f"nodes: {s['nodes']} ({s['surface_nodes']} surface)"]
+    else:  # periodic RVE: every node is a particle
+        lines = [f"periodic RVE: L = {s['box_length_mm']:g} mm", f"particles: {s['particles']}",
+                 f"nodes: {s['particles']} (0 surface)"]
+    lines += [f"tets: {s['tets']}", f"facets: {s['facets']}"]
     target = s["target_particle_volume_mm3"]
     placed = s["placed_particle_volume_mm3"]
     if target == target:  # not NaN
@@ -49,9 +62,11 @@ def _check_output(path: str | None) -> None:
         return
     if Path(path).suffix not in (".h5", ".hdf5"):
         raise InputError(f"-o/--output = {path!r} must end in .h5 or .hdf5")
-    parent = Path(path).resolve().parent
-    if parent.exists() and not parent.is_dir():
-        raise InputError(f"-o/--output = {path!r}: {parent} is not a folder")
+    if Path(path).is_dir():
+        raise InputError(f"-o/--output = {path!r} is a folder, not a file")
+    from hcg_fe2.io.results import check_output_folder
+
+    check_output_folder(Path(path).absolute().parent, f"-o/--output {path!r}: folder")
 
 
 def _cmd_generate(args) -> int:
@@ -61,19 +76,28 @@ def _cmd_generate(args) -> int:
     _check_output(args.output)
     if args.seed < 0:
         raise InputError(f"--seed = {args.seed} must be an integer >= 0")
+    if args.vtk:
+        from hcg_fe2.io.results import check_output_folder
+
+        check_output_folder(args.vtk, "--vtk")
+    from hcg_fe2.geometry.specimen import check_generation_size
+
     mix = _load_mix(args.mix)
     t0 = time.perf_counter()
     if args.shape.replace("-", "_") in ("periodic", "periodic_rve", "rve"):
+        from hcg_fe2.errors import require_positive
         from hcg_fe2.geometry.periodic import generate_periodic_rve
 
         if not args.size or len(args.size) != 1:
             raise InputError("--size for a periodic RVE takes one number: the box length L (mm)")
-        spec = generate_periodic_rve(mix, float(args.size[0]), args.seed)
+        box = require_positive("--size (box length L)", args.size[0], "mm")
+        check_generation_size(mix, box**3, 0.0, force=args.force)
+        spec = generate_periodic_rve(mix, box, args.seed)
     else:
         from hcg_fe2.geometry.specimen import generate_specimen
 
         shape = make_shape(args.shape, args.size)
-        spec = generate_specimen(mix, shape, args.seed, surface_spacing=args.surface_spacing)
+        spec = generate_specimen(mix, shape, args.seed, surface_spacing=args.surface_spacing, force=args.force)
     out = save_specimen(spec, args.output) if args.output else None
     if args.vtk:
         _export_vtk(spec, Path(args.vtk))
@@ -86,6 +110,10 @@ def _cmd_import(args) -> int:
     from hcg_fe2.io.hdf5 import save_specimen
 
     _check_output(args.output)
+    if args.vtk:
+        from hcg_fe2.io.results import check_output_folder
+
+        check_output_folder(args.vtk, "--vtk")
     if args.d0 is not None and args.d0 <= 0:
         raise InputError(f"--d0 = {args.d0} must be > 0 mm")
     t0 = time.perf_counter()
@@ -121,6 +149,9 @@ def _export_vtk(spec, outdir: Path) -> None:
 def _cmd_export(args) -> int:
     from hcg_fe2.io.hdf5 import load_specimen
 
+    from hcg_fe2.io.results import check_output_folder
+
+    check_output_folder(args.outdir)
     spec = load_specimen(args.file)
     _export_vtk(spec, Path(args.outdir))
     print(f"written: {args.outdir}/particles.vtu, facets.vtu, cells.vtu")
@@ -143,10 +174,23 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def steps_argument(text: str) -> int:
+    """argparse type of ``--max-steps``: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hcg-fe2", description="Multiscale LDPM for concrete (mm, N, MPa, s, t).")
     p.add_argument("--version", action="version", version=f"hcg_fe2 {__version__}")
-    p.add_argument("--log-level", default="WARNING", help="logging level (DEBUG, INFO, WARNING)")
+    p.add_argument("--log-level", default="WARNING", type=str.upper, choices=LOG_LEVELS,
+                   help="logging level (DEBUG, INFO, WARNING, ERROR)")
+    p.add_argument("--debug", action="store_true", help="show the Python traceback of a failure")
     sub = p.add_subparsers(dest="command", required=True)
 
     g = sub.add_parser("generate", help="generate a specimen or a periodic RVE and save it as HDF5")
@@ -162,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="surface-node spacing in mm, within [d0, 2·d0] (default 1.5·d0)")
     g.add_argument("-o", "--output", default=None, help="output HDF5 file (.h5)")
     g.add_argument("--vtk", default=None, help="also write particles/facets/cells VTU files into this folder")
+    g.add_argument("--force", action="store_true",
+                   help="generate even beyond the size limit (estimated particles or memory)")
     g.set_defaults(func=_cmd_generate)
 
     w = sub.add_parser("import-workbench", help="import Chrono Workbench files <prefix>-data-*.dat")
@@ -178,7 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration entry, e.g. --set solver.duration=0.001 (repeatable)")
     r.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
-    r.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (testing)")
+    r.add_argument("--max-steps", type=steps_argument, default=None, help="stop after this many steps (testing)")
+    r.add_argument("--force", action="store_true",
+                   help="restart even with --set/config changes that alter the physics")
     r.set_defaults(func=_cmd_run)
 
     from hcg_fe2.cg.run import add_cli as _add_cg
@@ -200,24 +248,56 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _created_folders(args, comm) -> list:
+    """Output folders this command would create (they do not exist yet): removed on failure."""
+    names = []
+    if not getattr(args, "restart", None):
+        names += [getattr(args, "outdir", None)]
+    names += [getattr(args, "vtk", None)]
+    missing = [n for n in names if n and not Path(n).exists()]
+    return comm.bcast(missing, root=0) if comm is not None else missing
+
+
+def _remove_folders(folders) -> None:
+    for name in folders:
+        shutil.rmtree(name, ignore_errors=True)
+
+
 def main(argv=None) -> int:
+    """Run ``hcg-fe2`` with ``argv``; returns the exit status (0 ok, 1 failure, 2 bad input)."""
     from hcg_fe2.log import setup_logging
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    comm = None
+    world = parallel.install_abort_handler()   # None on one rank
+    comm = world
     long_run = args.command in ("run", "rve", "fe2", "cg-calibrate")
-    if long_run:
+    if long_run and comm is None:
         from mpi4py import MPI
 
         comm = MPI.COMM_WORLD
+    created = _created_folders(args, world)
     # long runs report progress (INFO, rank 0) unless a level is given explicitly
     setup_logging("INFO" if long_run and args.log_level == "WARNING" else args.log_level, comm)
     try:
         return int(args.func(args) or 0)
-    except InputError as err:
-        print(f"hcg-fe2 {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        _remove_folders(created)
+        raise
+    except Exception as err:  # noqa: BLE001 - every failure ends in one line and an exit status
+        bad_input = isinstance(err, InputError)
+        text = str(err) if bad_input else f"{type(err).__name__}: {err}"
+        message = f"hcg-fe2 {args.command}: error: {text}"
+        if args.debug:
+            traceback.print_exc()
+        if world is not None and not (bad_input and parallel.all_ranks_failed()):
+            # an error on some ranks only: the others wait in a collective; end the whole job
+            _remove_folders(created)
+            parallel.abort(2 if bad_input else 1, message)
+        if world is None or world.rank == 0:
+            _remove_folders(created)
+            print(message, file=sys.stderr)
+        return 2 if bad_input else 1
 
 
 if __name__ == "__main__":

@@ -45,3 +45,15 @@ def require_choice(name: str, value: str, choices) -> str:
     if value not in choices:
         raise InputError(f"{name} = {value!r} is unknown; allowed: {', '.join(sorted(choices))}")
     return value
+
+
+class RunError(RuntimeError):
+    """A run that started correctly but produced no usable result (e.g. no increment converged)."""
+
+
+def require_integer(name: str, value, low: int | None = None) -> int:
+    """Return ``value`` if it is an integer (not a bool) >= ``low``, else raise InputError naming it."""
+    if isinstance(value, bool) or not isinstance(value, int) or (low is not None and value < low):
+        bound = "" if low is None else f" >= {low}"
+        raise InputError(f"{name} = {value!r} must be an integer{bound}")
+    return value
