@@ -114,13 +114,21 @@ class RampRelease:
 
 def make_history(spec) -> object:
     """Build a history from a number (constant) or a dict ``{"type": ..., ...}``."""
-    if isinstance(spec, (int, float)):
+    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
+        if not math.isfinite(spec):
+            raise InputError(f"loading value = {spec!r} must be finite")
         return Constant(float(spec))
     if not isinstance(spec, dict) or "type" not in spec:
         raise InputError(f"loading {spec!r} must be a number or a table with a 'type' "
                          "(constant, velocity_ramp, ramp_release)")
     kind = spec["type"]
-    args = {k: float(v) for k, v in spec.items() if k != "type"}
+    args = {}
+    for k, v in spec.items():
+        if k == "type":
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f"loading {spec!r}: {k} = {v!r} must be a finite number")
+        args[k] = float(v)
     classes = {"constant": Constant, "velocity_ramp": VelocityRamp, "ramp_release": RampRelease}
     if kind not in classes:
         raise InputError(f"loading type = {kind!r} is unknown; allowed: {', '.join(classes)}")

@@ -11,6 +11,7 @@ Node order: surface nodes first (diameter 0), then aggregate centres in placemen
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -151,7 +152,71 @@ def tessellate_specimen(nodes, diameters, tets, min_diameter, density, **kwargs)
                     min_diameter=float(min_diameter), density=float(density), timings=timings, **kwargs)
 
 
-def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = None) -> Specimen:
+#: Largest estimated particle count generated without ``force``.
+MAX_PARTICLES = 2_000_000
+#: Estimated peak memory of generation + tessellation per node, bytes (the final facet and cell
+#: arrays take about 15 kB per node; twice that for the temporaries of the pipeline).
+BYTES_PER_NODE = 30_000
+
+
+@dataclass
+class GenerationEstimate:
+    """Size of a specimen before it is generated: particles, surface nodes, peak memory (bytes)."""
+
+    particles: float
+    surface_nodes: float
+    memory_bytes: float
+
+
+def available_memory() -> float:
+    """Memory available to a new allocation (``MemAvailable`` of /proc/meminfo), bytes; inf if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    return float("inf")
+
+
+def estimate_generation(mix, volume: float, surface_area: float, spacing: float | None = None) -> GenerationEstimate:
+    """Particles (V_a0 / mean Fuller particle volume), surface nodes (area / node area of a
+    triangulation of spacing h: √3/2·h²) and peak memory of a specimen of ``volume`` mm³."""
+    h = 1.5 * mix.min_aggregate_diameter if spacing is None else float(spacing)
+    particles = mix.expected_particle_count(mix.simulated_particle_volume(volume))
+    surface = float(surface_area) / (0.5 * math.sqrt(3.0) * h * h)
+    return GenerationEstimate(particles=particles, surface_nodes=surface,
+                              memory_bytes=BYTES_PER_NODE * (particles + surface))
+
+
+def check_generation_size(mix, volume: float, surface_area: float, spacing: float | None = None, *,
+                          force: bool = False, hint: str = "pass --force to generate anyway") -> GenerationEstimate:
+    """Refuse (InputError) a specimen estimated above :data:`MAX_PARTICLES` particles or above the
+    available memory, before any work, unless ``force``."""
+    est = estimate_generation(mix, volume, surface_area, spacing)
+    mem = available_memory()
+    log.info("estimated size: %.3g particles, %.3g surface nodes, %.3g GB", est.particles, est.surface_nodes,
+             est.memory_bytes / 1e9)
+    if force:
+        return est
+    if est.particles > MAX_PARTICLES or est.memory_bytes > mem:
+        raise InputError(f"specimen of {volume:.3g} mm³ would hold about {est.particles:.3g} particles "
+                         f"(limit {MAX_PARTICLES:.0e}) and need about {est.memory_bytes / 1e9:.3g} GB of memory "
+                         f"({mem / 1e9:.3g} GB available): refused; {hint}")
+    return est
+
+
+def _surface_area(shape) -> float:
+    """Surface area of a shape, mm² (``shape.surface_area()`` if defined, else that of a cube of
+    the same volume — a lower bound up to 20 %, enough for a size estimate)."""
+    if hasattr(shape, "surface_area"):
+        return float(shape.surface_area())
+    return 6.0 * float(shape.volume()) ** (2.0 / 3.0)
+
+
+def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = None,
+                      force: bool = False) -> Specimen:
     """Generate a specimen: surface nodes (gmsh), Fuller particles, placement, Delaunay, facets.
 
     Args:
@@ -159,10 +224,12 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
         shape: a shape from ``hcg_fe2.geometry.shapes``.
         seed: seed of ``numpy.random.default_rng`` (recorded in the specimen), integer ≥ 0.
         surface_spacing: target surface-node spacing, mm, in [d0, 2·d0]; default 1.5·d0.
+        force: generate even beyond the size limit of :func:`check_generation_size`.
 
     Raises:
-        InputError: bad seed, spacing outside [d0, 2·d0], or a specimen too small for the mix
-            (every dimension must be at least 2·da) — raised before any work.
+        InputError: bad seed, spacing outside [d0, 2·d0], a specimen too small for the mix
+            (every dimension must be at least 2·da) or too large (estimated particles above
+            :data:`MAX_PARTICLES` or memory above the available memory) — raised before any work.
     """
     from hcg_fe2.geometry.gmsh_mesh import build_surface_mesh, tetrahedralize
     from hcg_fe2.geometry.mix import sample_fuller_diameters
@@ -177,6 +244,8 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
     if shape.min_feature() < 2.0 * da:
         raise InputError(
             f"specimen too small: its smallest dimension {shape.min_feature():g} mm must be >= 2·da = {2 * da:g} mm")
+    check_generation_size(mix, shape.volume(), _surface_area(shape), spacing, force=force,
+                          hint="pass force=True (hcg-fe2 generate --force) to generate anyway")
     rng = np.random.default_rng(int(seed))
     timings = {}
     t0 = time.perf_counter()

@@ -108,8 +108,8 @@ def read_workbench(prefix) -> WorkbenchData:
         InputError: a file is missing or unreadable, a line has the wrong number of columns or a
             non-numeric entry, the node counts differ, particle ids are not a permutation of
             0..N−1, particle coordinates differ from the nodes file, a diameter is negative or
-            not finite, a tet id is outside [0, N−1] or a tet repeats a node. The message names
-            the offending file.
+            not finite, a tet id is outside [0, N−1] or a tet repeats a node, a node belongs to no
+            tet, or tets are missing (a truncated tets file). The message names the offending file.
     """
     files = workbench_files(prefix)
     for what, path in files.items():
@@ -158,9 +158,39 @@ def read_workbench(prefix) -> WorkbenchData:
         raise InputError(f"{files['tets']}: tet {t} {tets[t].tolist()} repeats a node")
     unused = n - np.unique(tets).size
     if unused:
-        log.warning("%s: %d nodes belong to no tet", files["tets"], unused)
+        raise InputError(f"{files['tets']}: {unused} of {n} nodes belong to no tet (truncated or incomplete "
+                         "tets file?)")
+    _check_closed(tets, diameters, files["tets"])
     return WorkbenchData(nodes=np.ascontiguousarray(nodes), diameters=diameters,
                          tets=np.ascontiguousarray(tets), files={k: str(v) for k, v in files.items()})
+
+
+def _check_closed(tets: np.ndarray, diameters: np.ndarray, path) -> None:
+    """Refuse a tet set that is not a complete tiling of a specimen (e.g. a truncated tets file).
+
+    Every triangle must belong to one or two tets. In a Workbench specimen the particles lie
+    inside and the boundary triangles join surface nodes only; a boundary that also has
+    triangles made of particle nodes alone is a tiling with tets missing. (Small test meshes
+    whose boundary has no surface-only triangle are not checked.)
+    """
+    t = np.sort(tets, axis=1)
+    faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 2, 3]], t[:, [0, 1, 3]], t[:, [0, 1, 2]]])
+    unique, count = np.unique(faces, axis=0, return_counts=True)
+    if count.max() > 2:
+        f = unique[int(np.argmax(count))]
+        raise InputError(f"{path}: triangle {f.tolist()} belongs to {int(count.max())} tets (at most 2 allowed)")
+    boundary = unique[count == 1]
+    particle = diameters[boundary] > 0.0
+    surface_only = ~np.any(particle, axis=1)
+    inner = np.all(particle, axis=1)
+    if np.any(surface_only) and np.any(inner):
+        f = boundary[int(np.argmax(inner))]
+        raise InputError(f"{path}: {int(np.count_nonzero(inner))} boundary triangles (e.g. {f.tolist()}) join "
+                         "particle nodes only: tets are missing (truncated or incomplete tets file?)")
+
+
+#: Allowed d0 relative to the smallest aggregate diameter d_min of the file: [d_min/2, d_min·(1 + 1e-3)].
+D0_RANGE = (0.5, 1.0 + 1e-3)
 
 
 def import_workbench(prefix, d0: float | None = None, density: float = 2.338e-9):
@@ -179,8 +209,9 @@ def import_workbench(prefix, d0: float | None = None, density: float = 2.338e-9)
         the others oriented positively by ``tessellate_specimen``.
 
     Raises:
-        InputError: bad d0/density, or any error of :func:`read_workbench`; d0 None with no
-            aggregate in the file.
+        InputError: bad d0/density (d0 must lie in [d_min/2, d_min·(1 + 1e-3)] of the smallest
+            aggregate diameter d_min of the file), or any error of :func:`read_workbench`; d0
+            None with no aggregate in the file.
     """
     from hcg_fe2.geometry.specimen import tessellate_specimen
 
@@ -195,5 +226,11 @@ def import_workbench(prefix, d0: float | None = None, density: float = 2.338e-9)
                              "(all diameters are 0); pass d0 > 0 mm")
         d0 = float(agg.min())
         log.info("d0 inferred as the smallest aggregate diameter: %.6g mm", d0)
+    elif np.any(data.diameters > 0.0):
+        d_min = float(data.diameters[data.diameters > 0.0].min())
+        lo, hi = D0_RANGE[0] * d_min, D0_RANGE[1] * d_min
+        if not lo <= d0 <= hi:
+            raise InputError(f"d0 = {d0:g} mm is inconsistent with {data.files['particles']}: its smallest aggregate "
+                             f"is {d_min:.6g} mm, so d0 must lie in [{lo:.6g}, {hi:.6g}] mm (omit d0 to infer it)")
     return tessellate_specimen(data.nodes, data.diameters, data.tets, d0, density,
                                source=f"workbench:{prefix}")

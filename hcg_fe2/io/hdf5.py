@@ -104,37 +104,135 @@ def save_specimen(specimen, path) -> Path:
     return path
 
 
+_VECTOR_FIELDS = ("centroid", "normal", "tangent_m", "tangent_l", "lever_a", "lever_b", "inertia_a", "inertia_b")
+
+
+class _Reader:
+    """Reads datasets of one file and checks presence, shape and finiteness (InputError naming both)."""
+
+    def __init__(self, h5, path: Path):
+        self.h5, self.path = h5, path
+
+    def fail(self, name: str, what: str) -> InputError:
+        return InputError(f"specimen file {str(self.path)!r}: dataset /{name} {what}")
+
+    def read(self, name: str, shape: tuple, integer: bool = False) -> np.ndarray:
+        """Dataset ``name`` with ``shape`` (None = any extent), finite (floats) or integer."""
+        if name not in self.h5 or not isinstance(self.h5[name], h5py.Dataset):
+            raise self.fail(name, "is missing")
+        arr = self.h5[name][()]
+        if arr.ndim != len(shape) or any(e is not None and e != n for e, n in zip(shape, arr.shape)):
+            want = "(" + ", ".join("*" if e is None else str(e) for e in shape) + ")"
+            raise self.fail(name, f"has shape {arr.shape}, expected {want}")
+        if integer:
+            if not np.issubdtype(arr.dtype, np.integer):
+                raise self.fail(name, f"has type {arr.dtype}, expected integers")
+        elif not np.issubdtype(arr.dtype, np.number):
+            raise self.fail(name, f"has type {arr.dtype}, expected numbers")
+        elif not np.all(np.isfinite(arr)):
+            bad = int(np.count_nonzero(~np.isfinite(arr)))
+            raise self.fail(name, f"holds {bad} NaN/inf value(s)")
+        return arr
+
+    def index(self, name: str, shape: tuple, upper: int) -> np.ndarray:
+        arr = self.read(name, shape, integer=True)
+        if arr.size and (arr.min() < 0 or arr.max() >= upper):
+            raise self.fail(name, f"holds ids outside [0, {upper - 1}]")
+        return arr
+
+    def attr(self, name: str, kind=float):
+        if name not in self.h5.attrs:
+            raise InputError(f"specimen file {str(self.path)!r}: root attribute {name!r} is missing")
+        try:
+            value = kind(self.h5.attrs[name])
+        except (TypeError, ValueError):
+            raise InputError(f"specimen file {str(self.path)!r}: root attribute {name!r} = "
+                             f"{self.h5.attrs[name]!r} is not a {kind.__name__}") from None
+        if kind is float and name != "target_particle_volume" and not np.isfinite(value):
+            raise InputError(f"specimen file {str(self.path)!r}: root attribute {name!r} = {value!r} must be finite")
+        return value
+
+
 def load_specimen(path):
     """Read a file written by :func:`save_specimen`; returns a ``Specimen`` or ``PeriodicRVE``.
 
-    Mix and shape are restored as plain dicts when their classes cannot be rebuilt.
+    Every required dataset is checked for presence, shape, type and finiteness, and node/tet ids
+    for their range; an unreadable (e.g. truncated) file or a bad dataset raises InputError naming
+    the file and the dataset. Mix and shape are restored as plain dicts when their classes cannot
+    be rebuilt.
     """
-    from hcg_fe2.geometry.specimen import Specimen
-    from hcg_fe2.ldpm.tessellation import CellData, FacetData
-
     path = Path(path)
     if not path.is_file():
         raise InputError(f"specimen file {str(path)!r} does not exist")
-    with h5py.File(path, "r") as h5:
-        if h5.attrs.get("format") != FORMAT_NAME:
-            raise InputError(f"{str(path)!r} is not an hcg_fe2 specimen file (attribute 'format' missing)")
-        facets = _read_group(h5["facets"], FacetData)
-        cells = _read_group(h5["cells"], CellData)
-        seed = int(h5.attrs["seed"])
-        mix = _restore_mix(json.loads(h5.attrs["mix"]))
-        shape = _restore_shape(json.loads(h5.attrs["shape"]))
-        common = dict(nodes=h5["nodes/x"][()], diameters=h5["nodes/diameter"][()], tets=h5["tets"][()],
-                      facets=facets, cells=cells, min_diameter=float(h5.attrs["min_diameter"]),
-                      density=float(h5.attrs["density"]), mix=mix, seed=None if seed < 0 else seed,
-                      target_particle_volume=float(h5.attrs["target_particle_volume"]))
-        if bool(h5.attrs.get("periodic", False)):
-            from hcg_fe2.geometry.periodic import PeriodicRVE
-            names = {f.name for f in dataclasses.fields(PeriodicRVE)}
-            extra = dict(box_length=float(h5.attrs["box_length"]), tet_shifts=h5["tets_shift"][()],
-                         facet_shift_a=h5["facets/shift_a"][()], facet_shift_b=h5["facets/shift_b"][()])
-            return PeriodicRVE(**{k: v for k, v in {**common, **extra}.items() if k in names})
-        tri = h5["surface/triangles"][()] if "surface" in h5 else None
-        return Specimen(**common, surface_triangles=tri, shape=shape, source=f"hdf5:{path}")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as err:
+        raise InputError(f"specimen file {str(path)!r} is not a readable HDF5 file (truncated or corrupt): "
+                         f"{err}") from None
+    try:
+        with h5:
+            return _load(h5, path)
+    except (OSError, KeyError, RuntimeError) as err:   # h5py's errors of damaged files
+        raise InputError(f"specimen file {str(path)!r} is damaged: {err}") from None
+
+
+def _load(h5, path: Path):
+    from hcg_fe2.geometry.specimen import Specimen
+    from hcg_fe2.ldpm.tessellation import CellData, FacetData
+
+    if h5.attrs.get("format") != FORMAT_NAME:
+        raise InputError(f"{str(path)!r} is not an hcg_fe2 specimen file (attribute 'format' missing)")
+    r = _Reader(h5, path)
+    nodes = r.read("nodes/x", (None, 3))
+    n = nodes.shape[0]
+    diameters = r.read("nodes/diameter", (n,))
+    tets = r.index("tets", (None, 4), n)
+    periodic = bool(h5.attrs.get("periodic", False))
+    if "facets" not in h5:
+        raise r.fail("facets", "is missing")
+    if "facets/area" not in h5:
+        raise r.fail("facets/area", "is missing")
+    n_f = int(h5["facets/area"].shape[0]) if h5["facets/area"].ndim else -1
+    if not periodic and n_f != 12 * tets.shape[0]:
+        raise r.fail("facets/area", f"has {n_f} rows, expected 12 per tet = {12 * tets.shape[0]}")
+    facet_kwargs = {}
+    for f in dataclasses.fields(FacetData):
+        name = f"facets/{f.name}"
+        if f.name in ("node_a", "node_b"):
+            facet_kwargs[f.name] = r.index(name, (n_f,), n)
+        elif f.name == "tet":
+            facet_kwargs[f.name] = r.index(name, (n_f,), tets.shape[0])
+        elif f.name == "vertices":
+            facet_kwargs[f.name] = r.read(name, (n_f, 3, 3))
+        elif f.name in _VECTOR_FIELDS:
+            facet_kwargs[f.name] = r.read(name, (n_f, 3))
+        elif name in h5:
+            arr = h5[name][()]
+            if arr.shape[:1] != (n_f,):
+                raise r.fail(name, f"has {arr.shape[0] if arr.ndim else 0} rows, expected {n_f}")
+            if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
+                raise r.fail(name, "holds NaN/inf values")
+            facet_kwargs[f.name] = arr
+        else:
+            raise r.fail(name, "is missing")
+    facets = FacetData(**facet_kwargs)
+    cells = CellData(**{f.name: r.read(f"cells/{f.name}", (n, 3) if f.name == "rotational_inertia" else (n,))
+                        for f in dataclasses.fields(CellData)})
+    seed = r.attr("seed", int)
+    mix = _restore_mix(json.loads(h5.attrs.get("mix", "null")))
+    shape = _restore_shape(json.loads(h5.attrs.get("shape", "null")))
+    common = dict(nodes=nodes, diameters=diameters, tets=tets,
+                  facets=facets, cells=cells, min_diameter=r.attr("min_diameter"),
+                  density=r.attr("density"), mix=mix, seed=None if seed < 0 else seed,
+                  target_particle_volume=float(h5.attrs.get("target_particle_volume", np.nan)))
+    if periodic:
+        from hcg_fe2.geometry.periodic import PeriodicRVE
+        names = {f.name for f in dataclasses.fields(PeriodicRVE)}
+        extra = dict(box_length=r.attr("box_length"), tet_shifts=r.read("tets_shift", (tets.shape[0], 4, 3)),
+                     facet_shift_a=r.read("facets/shift_a", (n_f, 3)), facet_shift_b=r.read("facets/shift_b", (n_f, 3)))
+        return PeriodicRVE(**{k: v for k, v in {**common, **extra}.items() if k in names})
+    tri = r.index("surface/triangles", (None, 3), n) if "surface" in h5 else None
+    return Specimen(**common, surface_triangles=tri, shape=shape, source=f"hdf5:{path}")
 
 
 def _restore_mix(d):

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
-from hcg_fe2.errors import InputError
+from hcg_fe2.errors import InputError, RunError
 from hcg_fe2.io.results import read_history_csv, save_figure, versions, write_history_csv, write_json
 
 log = logging.getLogger(__name__)
@@ -199,6 +199,9 @@ def run(cfg: dict, outdir) -> RVERunSummary:
     result = run_path(solver, path, max_cuts=int(p.get("max_cuts", 4)), stop_after_peak=p.get("stop_after_peak"),
                       callback=progress)
     wall = time.perf_counter() - t_wall
+    if not result.records:
+        raise RunError(f"no increment of the {path.name} path converged ({result.reason}); try more "
+                       "path.increments, a larger path.max_cuts or other [solver] options")
     if not result.completed:
         log.warning("path stopped: %s", result.reason)
     write_history(outdir / "history.csv", result)
