@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from hcg_fe2.parallel import install_abort_handler
 
 ROOT = Path(__file__).resolve().parents[1]
 PRISM = ROOT / "tests" / "data" / "ldpm-benchmarks" / "prism100x100x200" / "prism100x100x200"
@@ -157,4 +158,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    install_abort_handler()   # an error on one rank ends the whole mpirun job
     main()

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
+from hcg_fe2.parallel import install_abort_handler
 
 
 def fe2_problem(comm, element_size, steps, u_max):
@@ -118,4 +119,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    install_abort_handler()   # an error on one rank ends the whole mpirun job
     main()

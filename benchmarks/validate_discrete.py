@@ -23,6 +23,7 @@ from pathlib import Path
 from mpi4py import MPI
 
 from hcg_fe2.discrete.validation import evaluate_case, markdown, run_case
+from hcg_fe2.parallel import install_abort_handler
 
 
 def main(argv=None):
@@ -54,4 +55,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    install_abort_handler()   # an error on one rank ends the whole mpirun job
     main()

@@ -21,6 +21,7 @@ from mpi4py import MPI
 
 from hcg_fe2.discrete.validation import markdown, run_case
 from hcg_fe2.log import setup_logging
+from hcg_fe2.parallel import install_abort_handler
 
 
 def main(argv=None):
@@ -41,4 +42,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    install_abort_handler()   # an error on one rank ends the whole mpirun job
     main()

@@ -28,6 +28,7 @@ import numpy as np
 from mpi4py import MPI
 
 from hcg_fe2.log import setup_logging
+from hcg_fe2.parallel import install_abort_handler
 
 CONFIGS = Path(__file__).parent / "configs"
 SIZE = (50.0, 50.0, 100.0)
@@ -137,4 +138,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    install_abort_handler()   # an error on one rank ends the whole mpirun job
     main()
