@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from hcg_fe2.parallel import install_abort_handler
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
+
 from hcg_fe2.parallel import install_abort_handler
 
 
