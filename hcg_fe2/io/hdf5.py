@@ -211,7 +211,7 @@ def _load(h5, path: Path):
             if arr.shape[:1] != (n_f,):
                 raise r.fail(name, f"has {arr.shape[0] if arr.ndim else 0} rows, expected {n_f}")
             if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
-                raise r.fail(name, "holds NaN/inf values")
+                raise r.fail(name, f"holds {int(np.count_nonzero(~np.isfinite(arr)))} NaN/inf value(s)")
             facet_kwargs[f.name] = arr
         else:
             raise r.fail(name, "is missing")
