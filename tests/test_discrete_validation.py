@@ -40,8 +40,8 @@ def test_elastic_free_vibration_conserves_energy(tmp_path):
                                           "release_time": 2e-5}}],
         "output": {"every": 50, "progress_every": 0},
     }
-    probe = resolve_config(config={**cfg, "solver": {**cfg["solver"], "duration": 1e-9}})
-    dt = run(probe, tmp_path / "probe", MPI.COMM_SELF).time_step
+    # the automatic Δt of this specimen, from a run of zero steps
+    dt = run(resolve_config(config=cfg), tmp_path / "probe", MPI.COMM_SELF, max_steps=0).time_step
     release_steps = int(np.ceil(4e-5 / dt)) + 2
     cfg["solver"]["duration"] = (release_steps + 10_000) * dt * (1 - 1e-9)
     summary = run(resolve_config(config=cfg), tmp_path / "fv", MPI.COMM_SELF)
