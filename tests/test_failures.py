@@ -274,6 +274,17 @@ def test_generate_refuses_a_huge_specimen_before_any_work(tmp_path, capsys):
     assert_one_error_line(err, "particles", "--force")
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["--size", "a", "b", "c"], "size for shape 'prism' = ['a', 'b', 'c'] must be numbers"),
+    (["--shape", "periodic", "--size", "abc"], "--size (box length L) = 'abc' must be a number"),
+    (["--size", "100", "100", "inf"], "lz"),
+])
+def test_generate_refuses_non_numeric_sizes(tmp_path, capsys, argv, words):
+    rc, _, err = cli(capsys, "generate", *argv, "-o", tmp_path / "x.h5")
+    assert rc == 2
+    assert_one_error_line(err, words)
+
+
 def test_size_estimate_matches_a_generated_specimen():
     from hcg_fe2.geometry.mix import get_mix
     from hcg_fe2.geometry.shapes import Prism

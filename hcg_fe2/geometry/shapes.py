@@ -275,7 +275,10 @@ def make_shape(kind: str, size=None):
         return DeepBeam.from_dimensions(*DEEP_BEAMS[size[0]])
     if not expected[0] <= len(size) <= expected[1] or (kind == "deep_beam" and len(size) not in (0, 3)):
         raise InputError(f"size for shape {kind!r} takes {expected[0]}–{expected[1]} numbers (mm), got {len(size)}")
-    size = [float(s) for s in size]
+    try:
+        size = [float(s) for s in size]
+    except (TypeError, ValueError):
+        raise InputError(f"size for shape {kind!r} = {size!r} must be numbers (mm)") from None
     if kind == "prism":
         return Prism(*size)
     if kind == "cylinder":
