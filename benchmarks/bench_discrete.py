@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hcg_fe2.parallel import install_abort_handler
+
 ROOT = Path(__file__).resolve().parents[1]
 PRISM = ROOT / "tests" / "data" / "ldpm-benchmarks" / "prism100x100x200" / "prism100x100x200"
 #: bytes a facet update must move at least: geometry n, m, l, r_a, r_b, A, ℓ (17 doubles) and
@@ -157,4 +159,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    install_abort_handler()   # an error on one rank ends the whole mpirun job
     main()
