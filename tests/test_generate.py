@@ -12,8 +12,9 @@ from scipy.spatial import cKDTree
 
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import get_mix
-from hcg_fe2.geometry.shapes import Cylinder, DogBone, NotchedBeam, Prism, make_shape, signed_distance_many
+from hcg_fe2.geometry.shapes import Cylinder, DogBone, NotchedBeam, Prism, make_shape
 from hcg_fe2.geometry.specimen import generate_specimen
+from hcg_fe2.ldpm.signed_distance import signed_distance_many
 
 BENCHMARK = get_mix("benchmark")
 

@@ -11,7 +11,8 @@ pytest.importorskip("gmsh")
 from hcg_fe2.errors import InputError  # noqa: E402
 from hcg_fe2.geometry.gmsh_mesh import (  # noqa: E402
     MeshingError, SurfaceMesh, build_surface_mesh, tet_volumes, tetrahedralize)
-from hcg_fe2.geometry.shapes import Cylinder, DogBone, NotchedBeam, Prism, signed_distance_many  # noqa: E402
+from hcg_fe2.geometry.shapes import Cylinder, DogBone, NotchedBeam, Prism  # noqa: E402
+from hcg_fe2.ldpm.signed_distance import signed_distance_many  # noqa: E402
 
 D0 = 6.0
 SPACING = 9.0

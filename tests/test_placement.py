@@ -12,8 +12,9 @@ import pytest
 
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import get_mix, sample_fuller_diameters
-from hcg_fe2.geometry.shapes import Cylinder, NotchedBeam, Prism, signed_distance_many
+from hcg_fe2.geometry.shapes import Cylinder, NotchedBeam, Prism
 from hcg_fe2.ldpm.placement import PlacementError, place_particles, place_particles_periodic
+from hcg_fe2.ldpm.signed_distance import signed_distance_many
 from tests import twin_placement as twin
 
 MIX = get_mix("benchmark")

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from hcg_fe2.geometry.shapes import signed_distance
+from hcg_fe2.ldpm.signed_distance import signed_distance
 from hcg_fe2.ldpm.placement import next_batch_size
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.geometry.shapes import shape_signed_distance
 from hcg_fe2.ldpm.tessellation import tet_volumes
 
 __all__ = ["SurfaceMesh", "MeshingError", "build_surface_mesh", "tetrahedralize", "tet_volumes"]
@@ -408,8 +409,6 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
     """
     from scipy.spatial import cKDTree
 
-    from hcg_fe2.geometry.shapes import signed_distance_many
-
     spacing = _check_spacing(shape, spacing)
     size = _shape_size(shape)
     pts = np.asarray(interior_points, dtype=float)
@@ -420,8 +419,7 @@ def tetrahedralize(shape, surface: SurfaceMesh, interior_points, spacing: float)
     if not np.all(np.isfinite(pts)):
         raise InputError("interior_points contain NaN or inf")
     if pts.shape[0]:
-        code, params = shape.code()
-        sd = signed_distance_many(code, params, np.ascontiguousarray(pts))
+        sd = shape_signed_distance(shape, pts)
         if np.any(sd >= 0.0):
             i = int(np.argmax(sd))
             raise InputError(f"{int(np.sum(sd >= 0))} interior points are not strictly inside the shape, "

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive, require_range
-from hcg_fe2.geometry.shapes import signed_distance
+from hcg_fe2.ldpm.signed_distance import signed_distance
 
 #: Smallest / largest number of candidate points drawn at once.
 MIN_BATCH = 1024
