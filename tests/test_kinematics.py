@@ -22,6 +22,7 @@ from scipy.spatial import Delaunay
 from hcg_fe2.errors import InputError
 from hcg_fe2.ldpm import forces as fo
 from hcg_fe2.ldpm import kinematics as kin
+from hcg_fe2.ldpm.mandel import mandel_from_tensor
 from tests import twin_kinematics as twin
 
 DATA = Path(__file__).parent / "data" / "ldpm-benchmarks"
@@ -282,7 +283,7 @@ def test_macro_strain_projection(name):
     assert np.max(np.abs(p - twin.macro_projection(g))) < 1e-14
     h = np.random.default_rng(7).normal(size=(3, 3))
     e = 0.5 * (h + h.T)
-    em = kin.mandel_from_tensor(e)
+    em = mandel_from_tensor(e)
     assert math.isclose(em @ em, np.sum(e * e), rel_tol=1e-14)  # Mandel is norm-preserving
     x = geo["nodes"]
     patch = strains(geo, x @ e.T, np.zeros_like(x))

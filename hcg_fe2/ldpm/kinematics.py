@@ -21,15 +21,10 @@ Matrix form used throughout (ldpm.md §3, §6.2): ``ε = B_b q_b − B_a q_a`` w
 """
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
-#: √2, the Mandel factor of the shear components.
-_SQRT2 = math.sqrt(2.0)
-#: Mandel index pairs (i, j) of components 11, 22, 33, 23, 13, 12.
-MANDEL_PAIRS = np.array([[0, 0], [1, 1], [2, 2], [1, 2], [0, 2], [0, 1]], dtype=np.int64)
+from hcg_fe2.ldpm.mandel import MANDEL_PAIRS, SQRT2
 
 
 @numba.njit(cache=True)
@@ -210,7 +205,7 @@ def facet_macro_strain_projection(normal, tangent_m, tangent_l) -> np.ndarray:
             if i == j:
                 p[:, alpha, c] = e[:, i] * n[:, i]
             else:
-                p[:, alpha, c] = (e[:, i] * n[:, j] + e[:, j] * n[:, i]) / _SQRT2
+                p[:, alpha, c] = (e[:, i] * n[:, j] + e[:, j] * n[:, i]) / SQRT2
     return p
 
 
@@ -234,8 +229,3 @@ def add_macro_strain(projection, macro_strain, out):
             out[f, a] += s
     return out
 
-
-def mandel_from_tensor(eps) -> np.ndarray:
-    """(6,) Mandel vector ``[e11, e22, e33, √2 e23, √2 e13, √2 e12]`` of a symmetric (3, 3) tensor."""
-    e = np.asarray(eps, dtype=np.float64)
-    return np.array([e[0, 0], e[1, 1], e[2, 2], _SQRT2 * e[1, 2], _SQRT2 * e[0, 2], _SQRT2 * e[0, 1]])

@@ -26,9 +26,6 @@ import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
 
-#: Mandel component names, in order.
-COMPONENTS = ("11", "22", "33", "23", "13", "12")
-
 
 def _axis(axis) -> int:
     if isinstance(axis, str):
