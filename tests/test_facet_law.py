@@ -643,3 +643,20 @@ def test_material_array_dict_roundtrip():
     assert b.tensile_unloading == 0.3 and a.tensile_unloading == 0.0
     with pytest.raises(Exception):
         a.density = 1.0                                # frozen
+
+
+def test_facet_damage_secant_definition():
+    """facet_damage: 0 for undeformed and elastic facets, 1 − σN/(E0 εN) in pure tension."""
+    m = get_material("A")
+    e0, alpha = m.normal_modulus, m.shear_normal_coupling
+    et = m.tensile_strength / e0                           # strain at the tensile strength
+    path = np.zeros((40, 3, 3))
+    path[:, 1, I_N] = np.linspace(0.0, 0.2 * et, 40)       # elastic
+    path[:, 2, I_N] = np.linspace(0.0, 20.0 * et, 40)      # softened crack
+    stress, _, _, state = run_path(m, path)
+    d = fl.facet_damage(state.strain, state.stress, e0, alpha)
+    assert d.shape == (3,) and d[0] == 0.0
+    assert abs(d[1]) < 1e-12
+    sn, en = state.stress[2, I_N], state.strain[2, I_N]
+    assert 0.1 < d[2] < 1.0
+    assert math.isclose(d[2], 1.0 - sn / (e0 * en), rel_tol=1e-12)

@@ -19,6 +19,7 @@ import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
+from hcg_fe2.ldpm.facet_law import facet_damage
 
 log = logging.getLogger(__name__)
 
@@ -346,11 +347,7 @@ class DiscreteRun:
         s, f = self.solver, self.part.facets
         st = s.state
         m = self.material
-        e0, alpha = m.normal_modulus, m.shear_normal_coupling
-        eps_eff = np.sqrt(st.strain[:, 0] ** 2 + alpha * (st.strain[:, 1] ** 2 + st.strain[:, 2] ** 2))
-        sig_eff = np.sqrt(st.stress[:, 0] ** 2 + (st.stress[:, 1] ** 2 + st.stress[:, 2] ** 2) / alpha)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            damage = np.where(eps_eff > 1e-14, np.clip(1.0 - sig_eff / (e0 * eps_eff), 0.0, 1.0), 0.0)
+        damage = facet_damage(st.strain, st.stress, m.normal_modulus, m.shear_normal_coupling)
         parts = self.comm.gather((f.global_row, f.vertices, st.crack_opening, damage, st.stress,
                                   st.dissipated_energy), root=0)
         if self.comm.rank != 0:

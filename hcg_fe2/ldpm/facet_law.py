@@ -696,3 +696,28 @@ def update_with_tangent(material_array, strain_new, volumetric_strain, length, a
                           out.internal_work, out.dissipated_energy, out.crack_opening,
                           tangent, dstress_dvol)
     return tangent, dstress_dvol
+
+
+def facet_damage(strain, stress, normal_modulus: float, shear_normal_coupling: float) -> np.ndarray:
+    """Secant damage of every facet, ``d = 1 − σ / (E0 ε)`` clipped to [0, 1] (output only).
+
+    ε = √(ε_N² + α ε_T²) and σ = √(σ_N² + (σ_M² + σ_L²)/α) are the effective strain and stress
+    of the law (see the legend above); d = 0 where ε ≤ 1e-14 (undeformed facets). An elastic
+    facet has σ = E0 ε, i.e. d = 0; a fully open crack d = 1.
+
+    Args:
+        strain: (F, 3) facet strains (ε_N, ε_M, ε_L).
+        stress: (F, 3) facet stresses (σ_N, σ_M, σ_L), MPa.
+        normal_modulus: E0, MPa.
+        shear_normal_coupling: α (–).
+
+    Returns:
+        (F,) float64 damage.
+    """
+    st = np.asarray(strain, dtype=np.float64)
+    sg = np.asarray(stress, dtype=np.float64)
+    e0, alpha = float(normal_modulus), float(shear_normal_coupling)
+    eps_eff = np.sqrt(st[:, 0] ** 2 + alpha * (st[:, 1] ** 2 + st[:, 2] ** 2))
+    sig_eff = np.sqrt(sg[:, 0] ** 2 + (sg[:, 1] ** 2 + sg[:, 2] ** 2) / alpha)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(eps_eff > 1e-14, np.clip(1.0 - sig_eff / (e0 * eps_eff), 0.0, 1.0), 0.0)
