@@ -39,8 +39,8 @@ def _t(fn, reps=1):
 
 def elastic_costs(mix, material, sizes):
     from hcg_fe2.geometry.periodic import generate_periodic_rve
-    from hcg_fe2.rve.operators import RVEOperators, SparseLU
-    from hcg_fe2.rve.solver import MumpsLU, _have_mumps
+    from hcg_fe2.rve.linear_solvers import MumpsLU, SparseLU, have_mumps
+    from hcg_fe2.rve.operators import RVEOperators
 
     print("\n1. elastic factorization and solves")
     print(f"{'particles':>9} {'DOFs':>6} {'facets':>7} {'K nnz':>9} {'assembly':>9} {'backend':>8} {'factor':>9} "
@@ -58,7 +58,7 @@ def elastic_costs(mix, material, sizes):
         t_asm, _ = _t(lambda: ops.assemble(zero, tangent, zero, ws, True, True), 3)
         k = ops.csc(ws.k_data)
         backends = []
-        if _have_mumps():
+        if have_mumps():
             backends.append(("MUMPS", MumpsLU))
         if n <= 1000:
             backends.append(("SuperLU", SparseLU))

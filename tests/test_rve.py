@@ -19,11 +19,12 @@ import pytest
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.geometry.periodic import build_periodic_rve_from_points, generate_periodic_rve
-from hcg_fe2.ldpm.kinematics import facet_macro_strain_projection, mandel_from_tensor
+from hcg_fe2.ldpm.kinematics import facet_macro_strain_projection
+from hcg_fe2.ldpm.mandel import mandel_from_tensor, mandel_to_tensor
 from hcg_fe2.ldpm.material import get_material
 from hcg_fe2.rve import mixed
 from hcg_fe2.rve.batch import BatchRVE
-from hcg_fe2.rve.operators import RVEOperators, fluctuation_facet_strains, mandel_to_tensor
+from hcg_fe2.rve.operators import RVEOperators, fluctuation_facet_strains
 from hcg_fe2.rve.run import elastic_constants, main_rve, read_history, resolve_config
 from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
 from tests import twin_rve as twin

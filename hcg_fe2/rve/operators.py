@@ -20,9 +20,8 @@ one geometry realization, shared by every RVE (Gauss point) that uses it:
 * the sparse pattern (node-pair 6 × 6 blocks of the periodic tet graph, stored as CSC with
   sorted indices; the pattern is symmetric) and a per-tet map of block offsets, so the
   kernel scatters tet-local 24 × 24 matrices straight into the CSC data array;
-* sparse LU factorizations (:class:`SparseLU`; SuperLU through scipy, LU not Cholesky since
-  K_ff loses symmetry and definiteness once facets soften) and the elastic factorization,
-  cached per (E0, α) so all RVEs of one geometry share it (:meth:`RVEOperators.elastic`).
+* the elastic factorization (``hcg_fe2.rve.linear_solvers``), cached per (E0, α) so all RVEs
+  of one geometry share it (:meth:`RVEOperators.elastic`).
 
 Fixed DOFs are kept in the system as identity rows/columns (zero residual), so all vectors
 have length ``6 N``. Does not own the facet law (``hcg_fe2.ldpm.facet_law``), the Newton
@@ -30,50 +29,32 @@ solver (``hcg_fe2.rve.solver``) or the geometry (``hcg_fe2.geometry.periodic``).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from hcg_fe2.errors import InputError
-from hcg_fe2.ldpm.kinematics import MANDEL_PAIRS, facet_macro_strain_projection
+from hcg_fe2.ldpm.kinematics import add_macro_strain, facet_macro_strain_projection, facet_strains
+from hcg_fe2.ldpm.mandel import mandel_basis, mandel_to_tensor
+from hcg_fe2.rve.linear_solvers import make_factorization
 
 #: Local (a, b) vertex pair of facet k of a tetrahedron (same table as the tessellation).
 FACET_LOCAL_PAIRS = np.array([[0, 1], [0, 1], [0, 2], [0, 2], [0, 3], [0, 3],
                               [1, 2], [1, 2], [1, 3], [1, 3], [2, 3], [2, 3]], dtype=np.int64)
 
-_SQRT2 = math.sqrt(2.0)
-
-
-def mandel_to_tensor(e) -> np.ndarray:
-    """(3, 3) symmetric tensor of a Mandel vector ``[e11, e22, e33, √2 e23, √2 e13, √2 e12]``."""
-    v = np.asarray(e, dtype=np.float64)
-    s = 1.0 / _SQRT2
-    return np.array([[v[0], s * v[5], s * v[4]], [s * v[5], v[1], s * v[3]], [s * v[4], s * v[3], v[2]]])
-
-
-def mandel_basis() -> np.ndarray:
-    """(6, 3, 3) tensors dH/dE_c of the Mandel components (so that H = Σ_c E_c basis[c])."""
-    b = np.zeros((6, 3, 3))
-    for c, (i, j) in enumerate(MANDEL_PAIRS):
-        if i == j:
-            b[c, i, i] = 1.0
-        else:
-            b[c, i, j] = b[c, j, i] = 1.0 / _SQRT2
-    return b
-
-
 # ----------------------------------------------------------------------------------------------
 # kernels
 # ----------------------------------------------------------------------------------------------
 
-@numba.njit(cache=True)
 def fluctuation_facet_strains(q, node_a, node_b, normal, tangent_m, tangent_l, lever_a, lever_b,
                               length, projection, macro_strain, out):
     """Total facet strains ``ε = G q + P E`` (N, M, L) of the periodic RVE.
+
+    ``G q`` is the facet-strain kernel of ``hcg_fe2.ldpm.kinematics`` (:func:`facet_strains`)
+    on the translations and rotations of the fluctuation DOFs (unwrapped lever arms), ``P E``
+    is added by :func:`add_macro_strain`.
 
     Args:
         q: (6 N,) fluctuation DOFs, DOF ``6 i + k`` = (ux, uy, uz, θx, θy, θz) of master i
@@ -89,36 +70,10 @@ def fluctuation_facet_strains(q, node_a, node_b, normal, tangent_m, tangent_l, l
     Returns:
         ``out``.
     """
-    for f in range(node_a.shape[0]):
-        a = 6 * node_a[f]
-        b = 6 * node_b[f]
-        rax = lever_a[f, 0]
-        ray = lever_a[f, 1]
-        raz = lever_a[f, 2]
-        rbx = lever_b[f, 0]
-        rby = lever_b[f, 1]
-        rbz = lever_b[f, 2]
-        tax = q[a + 3]
-        tay = q[a + 4]
-        taz = q[a + 5]
-        tbx = q[b + 3]
-        tby = q[b + 4]
-        tbz = q[b + 5]
-        jx = (q[b] + (tby * rbz - tbz * rby)) - (q[a] + (tay * raz - taz * ray))
-        jy = (q[b + 1] + (tbz * rbx - tbx * rbz)) - (q[a + 1] + (taz * rax - tax * raz))
-        jz = (q[b + 2] + (tbx * rby - tby * rbx)) - (q[a + 2] + (tax * ray - tay * rax))
-        inv = 1.0 / length[f]
-        en = (normal[f, 0] * jx + normal[f, 1] * jy + normal[f, 2] * jz) * inv
-        em = (tangent_m[f, 0] * jx + tangent_m[f, 1] * jy + tangent_m[f, 2] * jz) * inv
-        el = (tangent_l[f, 0] * jx + tangent_l[f, 1] * jy + tangent_l[f, 2] * jz) * inv
-        for c in range(6):
-            en += projection[f, 0, c] * macro_strain[c]
-            em += projection[f, 1, c] * macro_strain[c]
-            el += projection[f, 2, c] * macro_strain[c]
-        out[f, 0] = en
-        out[f, 1] = em
-        out[f, 2] = el
-    return out
+    dofs = q.reshape(-1, 6)
+    facet_strains(dofs[:, :3], dofs[:, 3:], node_a, node_b, normal, tangent_m, tangent_l, lever_a,
+                  lever_b, length, out)
+    return add_macro_strain(projection, macro_strain, out)
 
 
 @numba.njit(cache=True)
@@ -533,31 +488,8 @@ def assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_
 
 
 # ----------------------------------------------------------------------------------------------
-# factorization
+# elastic operators
 # ----------------------------------------------------------------------------------------------
-
-class SparseLU:
-    """Sparse LU factorization (SuperLU via scipy) of a CSC matrix, reusable for many solves.
-
-    LU with threshold pivoting and a symmetric-mode ordering (``MMD_AT_PLUS_A``) suited to the
-    structurally symmetric RVE matrix; works for the non-symmetric/indefinite tangents of
-    softening states.
-
-    Args:
-        matrix: ``scipy.sparse`` square matrix (converted to CSC).
-    """
-
-    def __init__(self, matrix):
-        a = matrix.tocsc() if not sp.isspmatrix_csc(matrix) else matrix
-        self.shape = a.shape
-        self._lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
-                             options={"SymmetricMode": True})
-        self.nnz_factors = int(self._lu.L.nnz + self._lu.U.nnz)
-
-    def solve(self, rhs) -> np.ndarray:
-        """Solve ``A x = rhs`` for (n,) or (n, k) right-hand sides."""
-        return self._lu.solve(np.asarray(rhs, dtype=np.float64))
-
 
 @dataclass
 class ElasticOperators:
@@ -740,10 +672,8 @@ class RVEOperators:
 
         Args:
             material: ``FacetMaterial`` (only E0 and α are used).
-            backend: LU backend (see ``hcg_fe2.rve.solver.make_factorization``).
+            backend: LU backend (see ``hcg_fe2.rve.linear_solvers.make_factorization``).
         """
-        from hcg_fe2.rve.solver import make_factorization
-
         e0 = float(material.normal_modulus)
         alpha = float(material.shear_normal_coupling)
         key = (e0, alpha, backend)

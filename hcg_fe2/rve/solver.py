@@ -2,7 +2,7 @@
 """The periodic LDPM RVE: implicit equilibrium, homogenized stress and tangent, trial/commit state.
 
 Owns :class:`PeriodicRVESolver` (the per-Gauss-point contract of homogenization_fe2.md §1.8),
-its options, state, status and response records, and the sparse LU backends:
+its options, state, status and response records:
 
 * ``update(E_new)`` is a pure function of (E_new, committed state): it never writes the
   committed state and returns σ (6, Mandel, symmetrized; the skew part is reported), the
@@ -33,14 +33,15 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-import scipy.sparse as sp
 
 from hcg_fe2.config import options_from_table
 from hcg_fe2.errors import InputError, require_choice, require_positive
 from hcg_fe2.ldpm.facet_law import FacetState
-from hcg_fe2.ldpm.kinematics import mandel_from_tensor
+from hcg_fe2.ldpm.mandel import mandel_from_tensor
+from hcg_fe2.ldpm.material import FacetMaterial
 from hcg_fe2.rve.facet_update import _subset, branch_jump, update_rve_facets
-from hcg_fe2.rve.operators import RVEOperators, SparseLU
+from hcg_fe2.rve.linear_solvers import make_factorization
+from hcg_fe2.rve.operators import RVEOperators
 
 #: The last Newton factorization is reused for the condensed tangent if the converged K_ff
 #: differs from the factorized one by at most this fraction of max |K_ij| (the error of C is then
@@ -333,117 +334,6 @@ def _skew(stress_full):
     return axial, (float(np.linalg.norm(s) / n) if n > 0.0 else 0.0)
 
 
-def make_factorization(matrix, backend: str = "auto"):
-    """Sparse LU of ``matrix`` with the chosen backend.
-
-    Args:
-        matrix: square ``scipy.sparse`` matrix.
-        backend: ``"mumps"`` (petsc4py, sequential), ``"superlu"`` (scipy) or ``"auto"``
-            (MUMPS if available: 2–3× faster factorizations on RVE matrices, see
-            benchmarks/bench_rve.py; else SuperLU).
-
-    Returns:
-        An object with ``solve(rhs)`` for (n,) or (n, k) right-hand sides.
-    """
-    if backend == "mumps" or (backend == "auto" and _have_mumps()):
-        return MumpsLU(matrix)
-    return SparseLU(matrix)
-
-
-_MUMPS = None
-
-
-def _have_mumps() -> bool:
-    global _MUMPS
-    if _MUMPS is None:
-        try:
-            from petsc4py import PETSc
-
-            _MUMPS = bool(PETSc.Sys.hasExternalPackage("mumps"))
-        except ImportError:  # pragma: no cover
-            _MUMPS = False
-    return _MUMPS
-
-
-class MumpsLU:
-    """Sparse LU with MUMPS through petsc4py (sequential), same interface as ``SparseLU``.
-
-    A matrix from ``RVEOperators.csc`` (symmetric pattern, attribute ``csr_order``) is handed
-    over without conversion: its CSC index arrays are also its CSR index arrays, and its CSR
-    data are ``data[csr_order]`` (one gather). Any other matrix is converted to CSR.
-
-    Several right-hand sides (n, k > 1) are solved in one MUMPS call (``MatMatSolve``, the factors are read once: ≈ 4× faster than k single solves
-    for the 6 columns of K_fM on a ~200-particle RVE).
-    """
-
-    def __init__(self, matrix):
-        from petsc4py import PETSc
-
-        if not _have_mumps():
-            raise InputError("backend = 'mumps' needs petsc4py with MUMPS")
-        order = getattr(matrix, "csr_order", None) if sp.isspmatrix_csc(matrix) else None
-        if order is not None:
-            indptr, indices, data = matrix.indptr, matrix.indices, matrix.data[order]
-        else:
-            a = sp.csr_matrix(matrix)
-            a.sort_indices()
-            indptr, indices, data = a.indptr, a.indices, a.data
-        self.shape = matrix.shape
-        self._mat = PETSc.Mat().createAIJ(size=self.shape, csr=(indptr.astype(PETSc.IntType),
-                                                                indices.astype(PETSc.IntType), data),
-                                          comm=PETSc.COMM_SELF)
-        self._mat.assemble()
-        ksp = PETSc.KSP().create(PETSc.COMM_SELF)
-        ksp.setOperators(self._mat)
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("lu")
-        pc.setFactorSolverType("mumps")
-        ksp.setUp()                         # symbolic + numeric factorization
-        self._ksp = ksp
-        self._factor = pc.getFactorMatrix()
-        self._b, self._x = self._mat.createVecLeft(), self._mat.createVecRight()
-        try:
-            self.nnz_factors = int(self._factor.getMumpsInfog(29))
-        except Exception:  # pragma: no cover - older petsc4py
-            self.nnz_factors = -1
-
-    def __del__(self):
-        # petsc4py does not free the MUMPS factors when the Python objects die: destroy explicitly
-        for name in ("_factor", "_ksp", "_mat", "_b", "_x"):
-            obj = getattr(self, name, None)
-            if obj is not None:
-                try:
-                    obj.destroy()
-                except Exception:  # pragma: no cover - interpreter shutdown
-                    pass
-
-    def solve(self, rhs) -> np.ndarray:
-        r = np.asarray(rhs, dtype=np.float64)
-        cols = r.reshape(self.shape[0], -1)
-        if cols.shape[1] > 1:
-            return self._solve_many(cols).reshape(r.shape)
-        self._b.setArray(np.ascontiguousarray(cols[:, 0]))
-        self._ksp.solve(self._b, self._x)
-        return self._x.getArray().copy().reshape(r.shape)
-
-    def _solve_many(self, cols) -> np.ndarray:
-        """(n, k) solutions of A X = B for the (n, k) right-hand sides B (one MatMatSolve)."""
-        from petsc4py import PETSc
-
-        b = PETSc.Mat().createDense(cols.shape, array=np.asfortranarray(cols), comm=PETSc.COMM_SELF)
-        x = PETSc.Mat().createDense(cols.shape, comm=PETSc.COMM_SELF)
-        x.setUp()
-        b.assemble()
-        x.assemble()
-        try:
-            self._factor.matSolve(b, x)
-            return np.array(x.getDenseArray(), dtype=np.float64, order="C")
-        finally:
-            b.destroy()
-            x.destroy()
-
-
 class PeriodicRVESolver:
     """One periodic LDPM RVE with committed/trial state (homogenization_fe2.md §1.8).
 
@@ -463,8 +353,6 @@ class PeriodicRVESolver:
     """
 
     def __init__(self, rve, material, options: SolverOptions | None = None, workspace=None):
-        from hcg_fe2.ldpm.material import FacetMaterial
-
         if not isinstance(material, FacetMaterial):
             raise InputError(f"material must be a FacetMaterial, got {type(material).__name__}")
         self.ops = rve if isinstance(rve, RVEOperators) else RVEOperators(rve)
