@@ -25,7 +25,7 @@ from mpi4py import MPI
 
 
 def fe2_problem(comm, element_size, steps, u_max):
-    from hcg_fe2.fe2.materials import RVESpec, make_rve_material
+    from hcg_fe2.fe2.rve_material import RVESpec, make_rve_material
     from hcg_fe2.fe2.mesh import build_macro_mesh
     from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
     from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
@@ -38,7 +38,7 @@ def fe2_problem(comm, element_size, steps, u_max):
     mm = build_macro_mesh(Prism(50.0, 50.0, 100.0), element_size, comm)
     bcs = [Dirichlet("bottom", c) for c in range(3)] + [Dirichlet("top", 0), Dirichlet("top", 1),
                                                          Dirichlet("top", 2, 0.0, u_max)]
-    from hcg_fe2.fe2.materials import RVELibrary
+    from hcg_fe2.fe2.rve_material import RVELibrary
 
     RVELibrary(spec).realization(0)       # geometry built before the clock starts
     comm.barrier()

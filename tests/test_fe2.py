@@ -16,8 +16,9 @@ import pytest
 from mpi4py import MPI
 
 from hcg_fe2.errors import InputError
-from hcg_fe2.fe2.material import (AdaptiveMaterial, DamageHardening, IsotropicElastic, LDPMHomogenizedElastic,
-                                  StrainNormIndicator, isotropic_tangent, point_seed)
+from hcg_fe2.fe2.adaptive import AdaptiveMaterial, StrainNormIndicator
+from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, isotropic_tangent
+from hcg_fe2.fe2.material import point_seed
 from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions, convergence_orders
 from hcg_fe2.fe2.problem import AffineDisplacement, Dirichlet, MacroProblem
 
@@ -43,7 +44,7 @@ def prism():
 
 @pytest.fixture(scope="module")
 def rve_spec():
-    from hcg_fe2.fe2.materials import RVESpec
+    from hcg_fe2.fe2.rve_material import RVESpec
     from hcg_fe2.geometry.mix import get_mix
     from hcg_fe2.ldpm.material import get_material
 
@@ -126,13 +127,13 @@ def _ufl_reference(mm, C, bcs, lam):
 
 
 def test_ldpm_homogenized_elastic_equals_ufl_elasticity(prism, rve_spec):
-    from hcg_fe2.fe2.materials import homogenized_elastic
+    from hcg_fe2.fe2.rve_material import homogenized_elastic, homogenized_elastic_material
 
     C = homogenized_elastic(rve_spec)
     assert np.abs(C - C.T).max() < 1e-9 * np.abs(C).max()
     assert abs(C[0, 3]) > 1e-4 * C[0, 0]            # anisotropic (one realization), not isotropic
     bcs = clamped((0.01, -0.005, 0.02))
-    p = MacroProblem(prism, lambda n, gi: LDPMHomogenizedElastic.from_rve(rve_spec, n, gi), bcs)
+    p = MacroProblem(prism, lambda n, gi: homogenized_elastic_material(rve_spec, n, gi), bcs)
     assert np.array_equal(p.material.C, C)
     solver = IncrementalSolver(p, NewtonOptions(rtol=1e-12, atol=1e-10))
     rec = solver.advance_to(1.0)
@@ -152,7 +153,7 @@ def test_ldpm_homogenized_elastic_equals_ufl_elasticity(prism, rve_spec):
 
 
 def test_uniform_macro_strain_every_point_same_and_equals_single_rve(cube, rve_spec):
-    from hcg_fe2.fe2.materials import RVELibrary, RVEMaterial
+    from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
     from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
 
     H = np.array([[-3e-5, 2e-5, 0.0], [0.0, -3e-5, 1e-5], [0.0, 0.0, 1.6e-4]])   # inelastic tension + shear
@@ -197,7 +198,7 @@ RVE_BCS = clamped((0.002, 0.0, 0.008))
 @pytest.fixture(scope="module")
 def rve_direct_run(cube, rve_spec):
     """All-active RVE FE² on the clamped cube: λ = 0.5, 0.75, 1 (nonlinear, hardening)."""
-    from hcg_fe2.fe2.materials import make_rve_material
+    from hcg_fe2.fe2.rve_material import make_rve_material
 
     p = MacroProblem(cube, lambda n, gi: make_rve_material(rve_spec, n, gi, None), RVE_BCS)
     s = IncrementalSolver(p, NewtonOptions(rtol=1e-11, atol=1e-12, max_iterations=10), StepOptions(grow_factor=1.0))
@@ -278,7 +279,7 @@ def test_cutback_restores_committed_state_exactly(prism):
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
     """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
     state is untouched, and the retried (halved) increments give bitwise the direct result."""
-    from hcg_fe2.fe2.materials import make_rve_material
+    from hcg_fe2.fe2.rve_material import make_rve_material
 
     b, _, (half_rves, half_u) = rve_direct_run
     a = MacroProblem(cube, lambda n, gi: make_rve_material(rve_spec, n, gi, None), RVE_BCS)
@@ -315,7 +316,7 @@ def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
 
 
 def test_elastic_range_activates_no_rve_and_matches_all_active(cube, rve_spec):
-    from hcg_fe2.fe2.materials import make_rve_material
+    from hcg_fe2.fe2.rve_material import make_rve_material
 
     bcs = clamped((2e-4, -1e-4, 1.2e-3))
     runs = {}

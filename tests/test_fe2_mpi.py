@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from hcg_fe2.fe2.material import DamageHardening
+from hcg_fe2.fe2.analytic_materials import DamageHardening
 from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
 from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
 
@@ -106,7 +106,7 @@ def test_one_and_two_ranks_same_reactions_and_one_evaluation_per_point():
 @pytest.mark.mpi
 def test_rve_pool_seeds_from_global_cells_rank_independent():
     """Adaptive RVEs with a pool of 2 geometry realizations, chosen by global cell index."""
-    from hcg_fe2.fe2.materials import RVESpec, make_rve_material
+    from hcg_fe2.fe2.rve_material import RVESpec, make_rve_material
     from hcg_fe2.geometry.mix import get_mix
     from hcg_fe2.ldpm.material import get_material
 

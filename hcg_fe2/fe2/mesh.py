@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.geometry.gmsh_mesh import _gmsh_session
 
 log = logging.getLogger(__name__)
 
@@ -119,8 +120,6 @@ def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
         raise InputError(f"mesh.element_size = {h:g} mm exceeds the specimen size {float(np.max(hi - lo)):g} mm")
     desc = shape.describe() if hasattr(shape, "describe") else {"kind": getattr(shape, "kind", "?")}
     if comm.rank == 0:
-        from hcg_fe2.geometry.gmsh_mesh import _gmsh_session
-
         with _gmsh_session("hcg_fe2_macro") as gmsh:
             err, surfaces = None, {}
             try:

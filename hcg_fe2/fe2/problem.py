@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcg_fe2.errors import InputError
+from hcg_fe2.ldpm.mandel import SQRT2, mandel_to_tensor_rows
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +42,6 @@ __all__ = ["Dirichlet", "AffineDisplacement", "MacroProblem", "KSP_PREFIX", "COM
 
 KSP_PREFIX = "hcg_fe2_macro_"
 COMPONENTS = {"ux": 0, "uy": 1, "uz": 2}
-_SQ2 = math.sqrt(2.0)
 
 
 @dataclass(frozen=True)
@@ -81,19 +81,7 @@ def eps_mandel(w):
     import ufl
 
     e = ufl.sym(ufl.grad(w))
-    return ufl.as_vector([e[0, 0], e[1, 1], e[2, 2], _SQ2 * e[1, 2], _SQ2 * e[0, 2], _SQ2 * e[0, 1]])
-
-
-def mandel_to_tensor_rows(m) -> np.ndarray:
-    """(k, 9) row-major 3 × 3 symmetric tensors of (k, 6) Mandel vectors."""
-    m = np.asarray(m, float)
-    s = 1.0 / _SQ2
-    t = np.empty((m.shape[0], 3, 3))
-    t[:, 0, 0], t[:, 1, 1], t[:, 2, 2] = m[:, 0], m[:, 1], m[:, 2]
-    t[:, 1, 2] = t[:, 2, 1] = s * m[:, 3]
-    t[:, 0, 2] = t[:, 2, 0] = s * m[:, 4]
-    t[:, 0, 1] = t[:, 1, 0] = s * m[:, 5]
-    return t.reshape(-1, 9)
+    return ufl.as_vector([e[0, 0], e[1, 1], e[2, 2], SQRT2 * e[1, 2], SQRT2 * e[0, 2], SQRT2 * e[0, 1]])
 
 
 class MacroProblem:

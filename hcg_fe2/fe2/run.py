@@ -82,7 +82,7 @@ def _facet_material(rve_cfg: dict):
 
 
 def _rve_spec(mcfg: dict):
-    from hcg_fe2.fe2.materials import RVESpec
+    from hcg_fe2.fe2.rve_material import RVESpec
     from hcg_fe2.geometry.mix import mix_from_config
 
     r = dict(mcfg.get("rve", {}))
@@ -180,7 +180,8 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 def build_material_factory(cfg: dict):
     """``(n_points, global_index) -> GaussPointMaterial`` for the [material] table."""
-    from hcg_fe2.fe2.material import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
+    from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
+    from hcg_fe2.fe2.rve_material import homogenized_elastic_material
 
     mat = cfg["material"]
     model = mat.get("model", "rve")
@@ -193,8 +194,8 @@ def build_material_factory(cfg: dict):
             C = np.asarray(mat["tangent"], float)
             return lambda n, gi: LDPMHomogenizedElastic(C, n, gi)
         spec = _rve_spec(mat)
-        return lambda n, gi: LDPMHomogenizedElastic.from_rve(spec, n, gi)
-    from hcg_fe2.fe2.materials import make_rve_material
+        return lambda n, gi: homogenized_elastic_material(spec, n, gi)
+    from hcg_fe2.fe2.rve_material import make_rve_material
 
     spec = _rve_spec(mat)
     thr = float(mat.get("threshold", 0.8)) if mat.get("adaptive", True) else None

@@ -17,9 +17,10 @@ solver (``hcg_fe2.rve.solver.PeriodicRVESolver``):
   (``SeedSequence(seed, spawn_key=(c,))``). Either way the RVE of a point depends only on its
   global cell index, not on the number of ranks;
 * :class:`RVEMaterial` — a periodic RVE per point, created when the point is first evaluated
-  (so inactive points of an :class:`~hcg_fe2.fe2.material.AdaptiveMaterial` cost no memory);
+  (so inactive points of an :class:`~hcg_fe2.fe2.adaptive.AdaptiveMaterial` cost no memory);
   evaluation at the committed strain returns the committed response without a solve;
-* :func:`homogenized_elastic` and :func:`make_rve_material` (plain or adaptive).
+* :func:`homogenized_elastic`, :func:`homogenized_elastic_material` and
+  :func:`make_rve_material` (plain or adaptive).
 """
 from __future__ import annotations
 
@@ -31,13 +32,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
-from hcg_fe2.fe2.material import (AdaptiveMaterial, FacetStressIndicator, GaussPointMaterial,
-                                  LDPMHomogenizedElastic, point_seed)
+from hcg_fe2.fe2.adaptive import AdaptiveMaterial, FacetStressIndicator
+from hcg_fe2.fe2.analytic_materials import LDPMHomogenizedElastic
+from hcg_fe2.fe2.material import GaussPointMaterial, point_seed
+from hcg_fe2.geometry.periodic import generate_periodic_rve
+from hcg_fe2.ldpm.facet_law import facet_damage
+from hcg_fe2.ldpm.material import TENSILE_LENGTH_GUARD
+from hcg_fe2.rve.operators import RVEOperators
+from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
 
 log = logging.getLogger(__name__)
 
-__all__ = ["RVESpec", "RVELibrary", "RVEMaterial", "homogenized_elastic", "make_rve_material",
-           "realization_seed"]
+__all__ = ["RVESpec", "RVELibrary", "RVEMaterial", "homogenized_elastic", "homogenized_elastic_material",
+           "make_rve_material", "realization_seed"]
 
 _GEOMETRY_CACHE: dict = {}
 
@@ -75,8 +82,6 @@ class RVESpec:
         r = self.realizations
         if r != "per_point" and (isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1):
             raise InputError(f"rve.realizations = {r!r} must be an integer >= 1 or 'per_point'")
-        from hcg_fe2.rve.solver import SolverOptions
-
         SolverOptions.from_dict(dict(self.solver))  # validates
 
     def geometry_key(self, global_cell: int):
@@ -124,9 +129,6 @@ class RVELibrary:
                float(self.spec.material.tensile_characteristic_length))
         if key not in _GEOMETRY_CACHE:
             t0 = time.perf_counter()
-            from hcg_fe2.geometry.periodic import generate_periodic_rve
-            from hcg_fe2.rve.operators import RVEOperators
-
             rve = generate_periodic_rve(self.spec.mix, float(self.spec.box_length), int(geometry_seed))
             ops = RVEOperators(rve)
             el = ops.elastic(self.spec.material)
@@ -186,8 +188,6 @@ def _elastic_facet_stress_map(ops, el, material) -> np.ndarray:
 
 def _facet_strengths(ops, material):
     """Per-facet tensile and shear strength (MPa) with the large-edge guard of the facet law."""
-    from hcg_fe2.ldpm.material import TENSILE_LENGTH_GUARD
-
     st = np.full(ops.n_facets, float(material.tensile_strength))
     lt = float(material.tensile_characteristic_length)
     big = ops.length >= TENSILE_LENGTH_GUARD * lt
@@ -200,6 +200,12 @@ def homogenized_elastic(spec: RVESpec, global_cell: int | None = None) -> np.nda
     lib = RVELibrary(spec)
     r = lib.realization(spec.seed) if global_cell is None else lib.of_cell(int(global_cell))
     return r.elastic.tangent.copy()
+
+
+def homogenized_elastic_material(spec: RVESpec, n_points: int, global_index=None) -> LDPMHomogenizedElastic:
+    """:class:`LDPMHomogenizedElastic` with the condensed elastic tangent of the RVE of ``spec``
+    (shared geometry with ``spec.seed``), computed once per process and geometry."""
+    return LDPMHomogenizedElastic(homogenized_elastic(spec), n_points, global_index)
 
 
 class RVEMaterial(GaussPointMaterial):
@@ -223,8 +229,6 @@ class RVEMaterial(GaussPointMaterial):
     name = "rve"
 
     def __init__(self, library: RVELibrary, n_points: int, global_index=None):
-        from hcg_fe2.rve.solver import SolverOptions
-
         self.library = library
         self.options = SolverOptions.from_dict(dict(library.spec.solver))
         super().__init__(n_points, global_index)
@@ -245,8 +249,6 @@ class RVEMaterial(GaussPointMaterial):
         """The RVE solver of point p (created if needed)."""
         s = self._solvers.get(p)
         if s is None:
-            from hcg_fe2.rve.solver import PeriodicRVESolver
-
             key = self.library.spec.geometry_key(int(self.global_index[p]))
             real = self.library.realization(key)
             ws = self._workspaces.get(key)
@@ -321,12 +323,7 @@ class RVEMaterial(GaussPointMaterial):
             diss[p] = float(np.sum(c.facets.dissipated_energy)) / ops.volume
             opening[p] = float(np.max(c.facets.crack_opening)) if ops.n_facets else 0.0
             m = self.library.spec.material
-            e0, a = m.normal_modulus, m.shear_normal_coupling
-            st, sg = c.facets.strain, c.facets.stress
-            eps_eff = np.sqrt(st[:, 0] ** 2 + a * (st[:, 1] ** 2 + st[:, 2] ** 2))
-            sig_eff = np.sqrt(sg[:, 0] ** 2 + (sg[:, 1] ** 2 + sg[:, 2] ** 2) / a)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                d = np.where(eps_eff > 1e-14, np.clip(1.0 - sig_eff / (e0 * eps_eff), 0.0, 1.0), 0.0)
+            d = facet_damage(c.facets.strain, c.facets.stress, m.normal_modulus, m.shear_normal_coupling)
             dmg[p] = float(np.sum(d * ops.weight) / np.sum(ops.weight))
         out = GaussPointMaterial.cell_fields(self)
         out.update({"rve_dissipation_density_MPa": diss, "rve_max_crack_opening_mm": opening,
