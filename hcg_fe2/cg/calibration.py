@@ -32,6 +32,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.geometry.periodic import generate_periodic_rve
+from hcg_fe2.io.atomic import atomic_path
+from hcg_fe2.rve import mixed
+from hcg_fe2.rve.mixed import run_path
+from hcg_fe2.rve.operators import RVEOperators
+from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
 
 log = logging.getLogger(__name__)
 
@@ -75,8 +81,6 @@ class History:
             raise InputError(f"history stop_after_peak = {self.stop_after_peak!r} must lie in (0, 1) or be None")
 
     def path(self):
-        from hcg_fe2.rve import mixed
-
         builder = getattr(mixed, self.type)
         return builder(self.max_strain, self.increments)
 
@@ -113,9 +117,6 @@ def rve_response(mix, material, box_length: float, seed: int, history: History,
     ``operators`` may pass a prebuilt ``RVEOperators`` of that geometry (reused across
     parameter evaluations: the geometry does not depend on the facet parameters).
     """
-    from hcg_fe2.rve.mixed import run_path
-    from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
-
     t0 = time.perf_counter()
     ops = operators if operators is not None else _operators(mix, box_length, seed)
     solver = PeriodicRVESolver(ops, material, SolverOptions.from_dict(dict(solver_options or {})))
@@ -134,9 +135,6 @@ def rve_response(mix, material, box_length: float, seed: int, history: History,
 
 
 def _operators(mix, box_length, seed):
-    from hcg_fe2.geometry.periodic import generate_periodic_rve
-    from hcg_fe2.rve.operators import RVEOperators
-
     return RVEOperators(generate_periodic_rve(mix, float(box_length), int(seed)))
 
 
@@ -169,8 +167,6 @@ class Targets:
         import json
 
         import h5py
-
-        from hcg_fe2.io.atomic import atomic_path
 
         with atomic_path(path) as tmp:
             with h5py.File(tmp, "w") as h5:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hcg_fe2.ldpm.tessellation import tet_volumes
+
 #: Facet arrays sent to every rank (the fields of FacetData the solver needs).
 FACET_FIELDS = ("tet", "node_a", "node_b", "centroid", "normal", "tangent_m", "tangent_l", "area", "length",
                 "volume", "lever_a", "lever_b", "vertices")
@@ -195,8 +197,6 @@ def distribute_specimen(specimen, comm) -> LocalPart:
 
 def _payload(specimen, tet_ids, node_ids) -> dict:
     """Rows of the specimen needed by one rank (run on rank 0)."""
-    from hcg_fe2.ldpm.tessellation import tet_volumes
-
     rows = (12 * tet_ids[:, None] + np.arange(12)[None, :]).reshape(-1)
     fd = specimen.facets
     tets = specimen.tets[tet_ids]

@@ -31,6 +31,9 @@ import numpy as np
 from scipy.spatial import Delaunay
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.geometry.mix import sample_fuller_diameters
+from hcg_fe2.ldpm.placement import place_particles_periodic
+from hcg_fe2.ldpm.tessellation import build_facets, cell_properties
 
 log = logging.getLogger(__name__)
 
@@ -337,8 +340,6 @@ def build_periodic_rve_from_points(centres, diameters, box_length: float, d0: fl
     Raises:
         InputError: bad shapes or values, or an RVE too small for its particles.
     """
-    from hcg_fe2.ldpm.tessellation import build_facets, cell_properties
-
     L = require_positive("box_length", box_length, "mm")
     d0 = require_positive("d0", d0, "mm")
     density = require_positive("density", density, "t/mm³")
@@ -394,9 +395,6 @@ def generate_periodic_rve(mix, box_length: float, seed: int, *, margin: float | 
         InputError: bad seed, ``box_length`` < 4·da (before any work), or an RVE whose
             tessellation joins a particle to its own image or has an edge ≥ L/2.
     """
-    from hcg_fe2.geometry.mix import sample_fuller_diameters
-    from hcg_fe2.ldpm.placement import place_particles_periodic
-
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed = {seed!r} must be an integer >= 0")
     L = require_positive("box_length", box_length, "mm")

@@ -17,6 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.geometry.gmsh_mesh import build_surface_mesh, tetrahedralize
+from hcg_fe2.geometry.mix import sample_fuller_diameters
+from hcg_fe2.ldpm.placement import place_particles
+from hcg_fe2.ldpm.tessellation import build_facets, cell_properties, clean_tets
 
 log = logging.getLogger(__name__)
 
@@ -124,8 +128,6 @@ def tessellate_specimen(nodes, diameters, tets, min_diameter, density, **kwargs)
         density: concrete density, t/mm³ (> 0).
         **kwargs: remaining :class:`Specimen` fields (mix, shape, seed, ...).
     """
-    from hcg_fe2.ldpm.tessellation import build_facets, cell_properties, clean_tets
-
     require_positive("d0 (min_diameter)", min_diameter, "mm")
     require_positive("density", density, "t/mm³")
     nodes = np.ascontiguousarray(nodes, dtype=np.float64)
@@ -164,10 +166,6 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
         InputError: bad seed, spacing outside [d0, 2·d0], or a specimen too small for the mix
             (every dimension must be at least 2·da) — raised before any work.
     """
-    from hcg_fe2.geometry.gmsh_mesh import build_surface_mesh, tetrahedralize
-    from hcg_fe2.geometry.mix import sample_fuller_diameters
-    from hcg_fe2.ldpm.placement import place_particles
-
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed = {seed!r} must be an integer >= 0")
     d0, da = mix.min_aggregate_diameter, mix.max_aggregate_diameter

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.geometry.specimen import tessellate_specimen
 
 log = logging.getLogger(__name__)
 
@@ -182,8 +183,6 @@ def import_workbench(prefix, d0: float | None = None, density: float = 2.338e-9)
         InputError: bad d0/density, or any error of :func:`read_workbench`; d0 None with no
             aggregate in the file.
     """
-    from hcg_fe2.geometry.specimen import tessellate_specimen
-
     if d0 is not None:
         d0 = require_positive("d0 (min_diameter)", d0, "mm")
     density = require_positive("density", density, "t/mm³")
