@@ -585,154 +585,152 @@ class PeriodicRVESolver:
           matrix bounds every secant stiffness, and its iterations are the robust fallback.
         """
         opt = self.options
-        tol = opt.tolerance
-        c = self.committed
-        el = self.elastic_ops
-        q = np.array(q0, dtype=np.float64)
-        e = np.array(e0, dtype=np.float64)
-        u = None if ctrl is None else ctrl[0]
-        nq = q.size
+        it = self._begin(start, q0, e0, out, status, ctrl)
+        for k in range(opt.max_iterations + 1):
+            merit, rel, err, scale = self._measure(it.rn, it.fn, ctrl)
+            it.history.append(merit)
+            if not math.isfinite(merit):
+                return _Equilibrium(False, it.q, it.e, None, None, False, "non-finite residual")
+            stress_ok = ctrl is None or err <= opt.stress_tolerance * scale
+            if (it.rn <= opt.tolerance * it.fn or it.rn == 0.0) and stress_ok:
+                return self._done(_Equilibrium(True, it.q, it.e, it.lu, it.lu_data, it.have_k, ""), status)
+            if k == opt.max_iterations:
+                break
+            it.remember(_Iterate(merit, it.q, it.e, self.ws.sigma_full / self.ops.volume, err))
+            if it.stagnating():
+                if it.mode == "elastic":
+                    return self._stagnated(it, rel, status)
+                it.fall_back(len(it.history) - 1)    # stagnating Newton or reuse iterations
+            self._choose_mode(it)
+            if it.mode == "newton":
+                self._newton_step(it, merit, status)
+            else:
+                self._fixed_point_step(it, status)
+        return _Equilibrium(False, it.q, it.e, None, None, False,
+                            f"{opt.max_iterations} iterations, relative residual {it.history[-1]:.3e} > "
+                            f"tolerance {opt.tolerance:.1e}")
+
+    def _begin(self, start, q0, e0, out, status, ctrl) -> "_Iteration":
+        """Loop state of a sub-increment: first kind of correction and the predictor's residual."""
+        opt = self.options
         if opt.method == "newton":
             mode = "newton"
-        elif opt.method == "initial_stiffness" or c.factorization is None:
+        elif opt.method == "initial_stiffness" or self.committed.factorization is None:
             mode = "elastic"
         else:
             mode = "reuse"
         self._toggles = np.zeros(self.ops.n_facets, dtype=np.int64)
         self._branch = None
         self._hold = None
-        hist = []
-        status.residual_history.append(hist)
-        kinds = []
-        status.corrections.append(kinds)
-        want_macro = ctrl is not None
-        have_k = mode == "newton"
-        rn, fn = self._evaluate(q, e, start, out, want_k=have_k, want_macro=have_k and want_macro)
-        lu_last = None
-        lu_data = None
-        mixer = _Anderson(opt.anderson_depth)
-        slow = 0
-        seg_start = 0                        # first residual of the current kind of iteration
-        recent: list = []                    # (merit, q, E, σ) of the last iterates
+        it = _Iteration(start=start, out=out, ctrl=ctrl, q=np.array(q0, dtype=np.float64),
+                        e=np.array(e0, dtype=np.float64), mode=mode, mixer=_Anderson(opt.anderson_depth))
+        status.residual_history.append(it.history)
+        status.corrections.append(it.kinds)
+        it.have_k = mode == "newton"
+        it.rn, it.fn = self._evaluate(it.q, it.e, start, out, want_k=it.have_k,
+                                      want_macro=it.have_k and it.want_macro)
+        return it
 
-        def pack(q_, e_):
-            return q_ if u is None else np.concatenate([q_, e_[u]])
+    def _stagnated(self, it: "_Iteration", rel: float, status) -> "_Equilibrium":
+        """Elastic iterations stagnate: accept the best recent iterate if the homogenized stress
+        has settled (``SolverOptions.stagnation_tolerance``), else fail the sub-increment."""
+        opt = self.options
+        sig = np.array([r.stress for r in it.recent])
+        spread = float(np.max(np.ptp(sig, axis=0)))
+        sc = max(float(np.max(np.abs(sig))), self._stress_ref)
+        best = min(it.recent, key=lambda r: r.merit)
+        if (opt.stagnation_tolerance is not None and spread <= opt.stagnation_tolerance * sc
+                and best.stress_error <= 2.0 * spread + opt.stress_tolerance * sc):
+            rn, fn = self._evaluate(best.q, best.e, it.start, it.out, want_k=False, track=False)
+            it.history.append(self._measure(rn, fn, it.ctrl)[0])
+            status.approximate = True
+            status.stress_spread = max(status.stress_spread, spread)
+            status.accepted_residual = max(status.accepted_residual, rn / fn if fn > 0 else 0.0)
+            return self._done(_Equilibrium(True, best.q, best.e, None, None, False, ""), status)
+        return _Equilibrium(False, it.q, it.e, None, None, False,
+                            f"stagnation at relative residual {rel:.3e} (tolerance {opt.tolerance:.1e}); "
+                            f"homogenized stress spread {spread:.3e} MPa")
 
-        def unpack(z):
-            if u is None:
-                return z, e
-            e_ = e.copy()
-            e_[u] = z[nq:]
-            return z[:nq], e_
+    def _choose_mode(self, it: "_Iteration") -> None:
+        """Reuse/elastic iterations: count slow contractions, restart the mixing when the
+        residual grew, and switch reuse iterations to Newton when they contract too slowly."""
+        hist = it.history
+        if it.mode == "newton" or len(hist) < 2:
+            return
+        it.slow = it.slow + 1 if hist[-1] > self.options.contraction * hist[-2] else 0
+        if hist[-1] > hist[-2]:       # the mixing made it worse: restart it
+            it.mixer.reset()
+        if it.mode == "reuse" and (it.slow >= 2 or hist[-1] > hist[0]):
+            it.mode = "newton"
 
-        for it in range(opt.max_iterations + 1):
-            merit, rel, err, scale = self._measure(rn, fn, ctrl)
-            hist.append(merit)
-            if not math.isfinite(merit):
-                return _Equilibrium(False, q, e, None, None, False, "non-finite residual")
-            stress_ok = ctrl is None or err <= opt.stress_tolerance * scale
-            if (rn <= tol * fn or rn == 0.0) and stress_ok:
-                return self._done(_Equilibrium(True, q, e, lu_last, lu_data, have_k, ""), status)
-            if it == opt.max_iterations:
-                break
-            recent.append((merit, q, e, self.ws.sigma_full / self.ops.volume, err))
-            if len(recent) > STALL_WINDOW:
-                recent.pop(0)
-            seg = hist[seg_start:]
-            if len(seg) > STALL_WINDOW and min(seg[-STALL_WINDOW:]) > 0.5 * min(seg[:-STALL_WINDOW]):
-                if mode == "elastic":
-                    sig = np.array([r[3] for r in recent])
-                    spread = float(np.max(np.ptp(sig, axis=0)))
-                    sc = max(float(np.max(np.abs(sig))), self._stress_ref)
-                    best = min(recent, key=lambda r: r[0])
-                    if (opt.stagnation_tolerance is not None and spread <= opt.stagnation_tolerance * sc
-                            and best[4] <= 2.0 * spread + opt.stress_tolerance * sc):
-                        q, e = best[1], best[2]
-                        rn, fn = self._evaluate(q, e, start, out, want_k=False, track=False)
-                        hist.append(self._measure(rn, fn, ctrl)[0])
-                        status.approximate = True
-                        status.stress_spread = max(status.stress_spread, spread)
-                        status.accepted_residual = max(status.accepted_residual, rn / fn if fn > 0 else 0.0)
-                        return self._done(_Equilibrium(True, q, e, None, None, False, ""), status)
-                    return _Equilibrium(False, q, e, None, None, False,
-                                        f"stagnation at relative residual {rel:.3e} (tolerance {tol:.1e}); "
-                                        f"homogenized stress spread {spread:.3e} MPa")
-                mode = "elastic"             # stagnating Newton or reuse iterations: fall back
-                mixer.reset()
-                slow = 0
-                seg_start = len(hist) - 1
-            if mode != "newton" and len(hist) >= 2:
-                slow = slow + 1 if hist[-1] > opt.contraction * hist[-2] else 0
-                if hist[-1] > hist[-2]:       # the mixing made it worse: restart it
-                    mixer.reset()
-                if mode == "reuse" and (slow >= 2 or hist[-1] > hist[0]):
-                    mode = "newton"
-            if mode == "newton":
-                if not have_k:
-                    rn, fn = self._evaluate(q, e, start, out, want_k=True, want_macro=want_macro, track=False)
-                lu_last = self._factor(status)
-                lu_data = self.ws.k_data.copy()
-                if ctrl is None:
-                    dq, de = self._correction(lu_last, None, None, None, None)
-                else:
-                    ws = self.ws
-                    modes = -lu_last.solve(ws.k_fm)
-                    c_now = (ws.k_mm + ws.k_mf @ modes) / self.ops.volume
-                    dq, de = self._correction(lu_last, ctrl, modes, c_now, ws.k_mf)
-                status.iterations += 1
-                kinds.append("N")
-                q_old, e_old = q, e
-                m_old = merit
+    def _newton_step(self, it: "_Iteration", merit: float, status) -> None:
+        """One consistent-tangent correction with backtracking (Armijo on the merit); without
+        descent the iterate is kept and the iterations fall back to elastic ones."""
+        opt = self.options
+        ctrl, want_macro = it.ctrl, it.want_macro
+        if not it.have_k:
+            it.rn, it.fn = self._evaluate(it.q, it.e, it.start, it.out, want_k=True, want_macro=want_macro,
+                                          track=False)
+        it.lu = self._factor(status)
+        it.lu_data = self.ws.k_data.copy()
+        if ctrl is None:
+            dq, de = self._correction(it.lu, None, None, None, None)
+        else:
+            ws = self.ws
+            modes = -it.lu.solve(ws.k_fm)
+            c_now = (ws.k_mm + ws.k_mf @ modes) / self.ops.volume
+            dq, de = self._correction(it.lu, ctrl, modes, c_now, ws.k_mf)
+        status.iterations += 1
+        it.kinds.append("N")
+        q_old, e_old = it.q, it.e
 
-                def trial(sv, with_k):
-                    q_t = q_old + sv * dq
-                    e_t = e_old.copy()
-                    if de is not None:
-                        e_t[u] += sv * de
-                    rn_t, fn_t = self._evaluate(q_t, e_t, start, out, want_k=with_k,
-                                                want_macro=with_k and want_macro, track=with_k)
-                    return q_t, e_t, rn_t, fn_t
+        def trial(sv, with_k):
+            q_t = q_old + sv * dq
+            e_t = e_old.copy()
+            if de is not None:
+                e_t[ctrl[0]] += sv * de
+            rn_t, fn_t = self._evaluate(q_t, e_t, it.start, it.out, want_k=with_k,
+                                        want_macro=with_k and want_macro, track=with_k)
+            return q_t, e_t, rn_t, fn_t
 
-                q, e, rn_new, fn_new = trial(1.0, True)
-                have_k = True
-                m_new = self._measure(rn_new, fn_new, ctrl)[0]
-                accept = math.isfinite(m_new) and (m_new <= (1.0 - 1e-4) * m_old or rn_new <= tol * fn_new)
-                if not accept and opt.line_search:
-                    sv = 1.0
-                    for _ in range(opt.max_line_search):
-                        sv *= 0.5
-                        status.line_search_steps += 1
-                        _, _, rs, fs = trial(sv, False)
-                        ms = self._measure(rs, fs, ctrl)[0]
-                        if math.isfinite(ms) and ms <= (1.0 - 1e-4 * sv) * m_old:
-                            accept = True
-                            break
-                    if accept:
-                        q, e, rn_new, fn_new = trial(sv, True)
-                if not accept:           # no descent along the Newton direction: fall back
-                    q, e = q_old, e_old
-                    rn, fn = self._evaluate(q, e, start, out, want_k=False, track=False)
-                    have_k = False
-                    mode = "elastic"
-                    mixer.reset()
-                    slow = 0
-                    seg_start = len(hist)
-                    continue
-                rn, fn = rn_new, fn_new
-            else:
-                if mode == "reuse":
-                    dq, de = self._correction(c.factorization, ctrl, c.modes, c.tangent, c.k_mf)
-                else:
-                    dq, de = self._correction(el.factorization, ctrl, el.modes, el.tangent, el.k_mf)
-                status.iterations += 1
-                kinds.append("R" if mode == "reuse" else "E")
-                z = pack(q, e)
-                f = dq if de is None else np.concatenate([dq, de])
-                q, e = unpack(z + mixer.step(z, f))
-                rn, fn = self._evaluate(q, e, start, out, want_k=False)
-                have_k = False
-        return _Equilibrium(False, q, e, None, None, False,
-                            f"{opt.max_iterations} iterations, relative residual {hist[-1]:.3e} > tolerance {tol:.1e}")
+        q, e, rn_new, fn_new = trial(1.0, True)
+        it.have_k = True
+        m_new = self._measure(rn_new, fn_new, ctrl)[0]
+        accept = math.isfinite(m_new) and (m_new <= (1.0 - 1e-4) * merit or rn_new <= opt.tolerance * fn_new)
+        if not accept and opt.line_search:
+            sv = 1.0
+            for _ in range(opt.max_line_search):
+                sv *= 0.5
+                status.line_search_steps += 1
+                _, _, rs, fs = trial(sv, False)
+                ms = self._measure(rs, fs, ctrl)[0]
+                if math.isfinite(ms) and ms <= (1.0 - 1e-4 * sv) * merit:
+                    accept = True
+                    break
+            if accept:
+                q, e, rn_new, fn_new = trial(sv, True)
+        if not accept:           # no descent along the Newton direction: fall back
+            it.q, it.e = q_old, e_old
+            it.rn, it.fn = self._evaluate(it.q, it.e, it.start, it.out, want_k=False, track=False)
+            it.have_k = False
+            it.fall_back(len(it.history))
+            return
+        it.q, it.e, it.rn, it.fn = q, e, rn_new, fn_new
+
+    def _fixed_point_step(self, it: "_Iteration", status) -> None:
+        """One Anderson-mixed correction with the committed (reuse) or elastic factorization."""
+        c, el = self.committed, self.elastic_ops
+        if it.mode == "reuse":
+            dq, de = self._correction(c.factorization, it.ctrl, c.modes, c.tangent, c.k_mf)
+        else:
+            dq, de = self._correction(el.factorization, it.ctrl, el.modes, el.tangent, el.k_mf)
+        status.iterations += 1
+        it.kinds.append("R" if it.mode == "reuse" else "E")
+        z = it.pack(it.q, it.e)
+        f = dq if de is None else np.concatenate([dq, de])
+        it.q, it.e = it.unpack(z + it.mixer.step(z, f))
+        it.rn, it.fn = self._evaluate(it.q, it.e, it.start, it.out, want_k=False)
+        it.have_k = False
 
     def _done(self, result: "_Equilibrium", status) -> "_Equilibrium":
         """Record the held facets of a converged sub-increment (needed to re-run the law)."""
@@ -801,6 +799,74 @@ class _Equilibrium:
     reason: str
     start: FacetState | None = None
     hold: np.ndarray | None = None
+
+
+@dataclass
+class _Iterate:
+    """An iterate kept for the stagnation test of :meth:`PeriodicRVESolver._equilibrate`."""
+
+    merit: float                 # relative residual (merit under stress control)
+    q: np.ndarray                # fluctuation DOFs
+    e: np.ndarray                # macro strain (Mandel)
+    stress: np.ndarray           # (3, 3) full homogenized stress, MPa
+    stress_error: float          # max |σ_u − σ*_u| under stress control, MPa (0 otherwise)
+
+
+@dataclass
+class _Iteration:
+    """Loop state of one sub-increment solve (:meth:`PeriodicRVESolver._equilibrate`)."""
+
+    start: FacetState            # facet state at the start of the sub-increment (read only)
+    out: FacetState              # trial facet state (overwritten by every evaluation)
+    ctrl: tuple | None           # (mask, σ*) of the stress-controlled components, or None
+    q: np.ndarray                # current fluctuation DOFs
+    e: np.ndarray                # current macro strain (stress-controlled components solved for)
+    mode: str                    # kind of the next correction: "reuse", "newton" or "elastic"
+    mixer: "_Anderson"
+    rn: float = 0.0              # scaled residual norm ‖r‖ of the current iterate
+    fn: float = 0.0              # scaled force magnitude ‖f‖ of the current iterate
+    have_k: bool = False         # the workspace holds K_ff of the current iterate
+    lu: object = None            # last Newton factorization
+    lu_data: np.ndarray | None = None    # CSC data of the factorized K_ff
+    slow: int = 0                # successive slowly contracting reuse/elastic iterations
+    seg_start: int = 0           # first residual of the current kind of iteration
+    history: list = field(default_factory=list)   # merits, starting with the predictor
+    kinds: list = field(default_factory=list)     # kind of every correction ("R", "N", "E")
+    recent: list = field(default_factory=list)    # the last STALL_WINDOW _Iterate records
+
+    @property
+    def want_macro(self) -> bool:
+        """Newton assembles the macro blocks under stress control (bordered system)."""
+        return self.ctrl is not None
+
+    def remember(self, iterate: _Iterate) -> None:
+        self.recent.append(iterate)
+        if len(self.recent) > STALL_WINDOW:
+            self.recent.pop(0)
+
+    def stagnating(self) -> bool:
+        """The last STALL_WINDOW merits of this kind of iteration all exceed half the best before."""
+        seg = self.history[self.seg_start:]
+        return len(seg) > STALL_WINDOW and min(seg[-STALL_WINDOW:]) > 0.5 * min(seg[:-STALL_WINDOW])
+
+    def fall_back(self, seg_start: int) -> None:
+        """Switch to elastic iterations; the stagnation test restarts at ``seg_start``."""
+        self.mode = "elastic"
+        self.mixer.reset()
+        self.slow = 0
+        self.seg_start = seg_start
+
+    def pack(self, q, e) -> np.ndarray:
+        """Unknowns (q, E_u) as one vector."""
+        return q if self.ctrl is None else np.concatenate([q, e[self.ctrl[0]]])
+
+    def unpack(self, z):
+        """Inverse of :meth:`pack` (the prescribed components of E are the current ones)."""
+        if self.ctrl is None:
+            return z, self.e
+        e = self.e.copy()
+        e[self.ctrl[0]] = z[self.q.size:]
+        return z[:self.q.size], e
 
 
 class _Anderson:
