@@ -30,6 +30,7 @@ solver (``hcg_fe2.rve.solver``) or the geometry (``hcg_fe2.geometry.periodic``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -178,11 +179,62 @@ def _cross_into(rx, ry, rz, vx, vy, vz, out, i):
     out[i, 2] = rx * vy - ry * vx
 
 
+class FacetResponse(NamedTuple):
+    """What the facet law returns to the assembly (arrays of the facets, F rows)."""
+
+    stress: np.ndarray           # (F, 3) facet tractions (σ_N, σ_M, σ_L), MPa
+    tangent: np.ndarray          # (F, 3, 3) D = ∂σ/∂ε, MPa (read if K_ff or macro blocks are wanted)
+    dstress_dvol: np.ndarray     # (F, 3) v = ∂σ/∂ε_V, MPa
+
+
+class FacetGeometry(NamedTuple):
+    """Facet arrays of :class:`RVEOperators` read by the assembly kernel."""
+
+    tets: np.ndarray             # (T, 4) master ids
+    facet_local: np.ndarray      # (F, 2) local vertex (0..3) of node a and node b in the facet's tet
+    node_a: np.ndarray           # (F,) master ids
+    node_b: np.ndarray
+    normal: np.ndarray           # (F, 3) facet frame n, m, l
+    tangent_m: np.ndarray
+    tangent_l: np.ndarray
+    lever_a: np.ndarray          # (F, 3) unwrapped lever arms x_C − X_a, x_C − X_b, mm
+    lever_b: np.ndarray
+    length: np.ndarray           # (F,) ℓ, mm
+    weight: np.ndarray           # (F,) A ℓ, mm³
+    projection: np.ndarray       # (F, 3, 6) P
+
+
+class VolumetricDerivatives(NamedTuple):
+    """Per-tet derivatives of ε_V (:func:`tet_volumetric_kinematics`)."""
+
+    deps_dx: np.ndarray          # (T, 4, 3) ∂ε_V/∂x_k, 1/mm
+    deps_de: np.ndarray          # (T, 6) ∂ε_V/∂E
+
+
+class SparsePattern(NamedTuple):
+    """CSC pattern of K_ff and the fixed DOFs (see :class:`RVEOperators`)."""
+
+    block_offset: np.ndarray     # (T, 4, 4) offset of the block of row node tets[t, i] in column block tets[t, k]
+    indptr: np.ndarray           # (6 N + 1,) CSC column pointers
+    is_fixed: np.ndarray         # (6 N,) bool
+    diag_pos: np.ndarray         # (6 N,) position of the diagonal entry in the CSC data
+    fixed_entries: np.ndarray    # positions in the CSC data of the entries in a fixed row or column
+
+
+class Assembly(NamedTuple):
+    """Output arrays of the assembly kernel (views of a :class:`Workspace`)."""
+
+    residual: np.ndarray         # (6 N,) r = Σ A ℓ Gᵀ t, N (N·mm for rotations)
+    k_data: np.ndarray           # (nnz,) CSC data of K_ff, N/mm (N, N·mm for rotations)
+    k_fm: np.ndarray             # (6 N, 6) K_fM
+    k_mf: np.ndarray             # (6, 6 N) K_Mf
+    k_mm: np.ndarray             # (6, 6) K_MM
+    sigma_full: np.ndarray       # (3, 3) Σ A ℓ t ⊗ n (divide by V for σ), N·mm
+    force_scale: np.ndarray      # (6 N,) Σ A ℓ |G|ᵀ |t| (the magnitude of the balanced forces)
+
+
 @numba.njit(cache=True)
-def assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_local, node_a,
-                 node_b, normal, tangent_m, tangent_l, lever_a, lever_b, length, weight,
-                 projection, deps_dx, deps_de, block_offset, indptr, is_fixed, diag_pos,
-                 fixed_entries, residual, k_data, k_fm, k_mf, k_mm, sigma_full, force_scale):
+def assemble_rve(want_k, want_macro, response, geometry, volumetric, pattern, out):
     """Residual, consistent tangent (CSC data), macro blocks and homogenized stress of the RVE.
 
     Facets are processed tet by tet (facet row 12 t + j belongs to tet t): each tet's
@@ -208,29 +260,24 @@ def assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_
     Args:
         want_k: assemble ``k_data`` (K_ff).
         want_macro: assemble ``k_fm``, ``k_mf``, ``k_mm``.
-        stress: (F, 3) facet tractions (σ_N, σ_M, σ_L), MPa.
-        tangent: (F, 3, 3) D = ∂σ/∂ε, MPa (read if want_k or want_macro).
-        dstress_dvol: (F, 3) v = ∂σ/∂ε_V, MPa.
-        tets: (T, 4) master ids.
-        facet_local: (F, 2) local vertex (0..3) of node a and node b in the facet's tet.
-        node_a, node_b, normal, tangent_m, tangent_l, lever_a, lever_b, length: facet arrays
-            (lever arms and ℓ in mm).
-        weight: (F,) A ℓ, mm³.
-        projection: (F, 3, 6) P.
-        deps_dx: (T, 4, 3) ∂ε_V/∂x_k, 1/mm; deps_de: (T, 6) ∂ε_V/∂E.
-        block_offset: (T, 4, 4) int64, ``block_offset[t, k, i]`` = offset of the block of row
-            node tets[t, i] within the CSC block column of node tets[t, k] (see
-            :class:`RVEOperators`).
-        indptr: (6 N + 1,) CSC column pointers.
-        is_fixed: (6 N,) bool.
-        diag_pos: (6 N,) int64 position of the diagonal entry in the CSC data.
-        fixed_entries: int64 positions in the CSC data of the entries in a fixed row or column.
-        residual: (6 N,) out, r = Σ A ℓ Gᵀ t, N (N·mm for rotations).
-        k_data: (nnz,) out, CSC data of K_ff (if want_k), N/mm (N, N·mm for rotations).
-        k_fm: (6 N, 6) out; k_mf: (6, 6 N) out; k_mm: (6, 6) out (if want_macro).
-        sigma_full: (3, 3) out, Σ A ℓ t ⊗ n (divide by V for σ), N·mm.
-        force_scale: (6 N,) out, Σ A ℓ |G|ᵀ |t| (the magnitude of the balanced forces).
+        response: :class:`FacetResponse` (σ, D, v of every facet).
+        geometry: :class:`FacetGeometry`.
+        volumetric: :class:`VolumetricDerivatives` of the current kinematics.
+        pattern: :class:`SparsePattern`.
+        out: :class:`Assembly`, overwritten (``k_data`` only if want_k; ``k_fm``, ``k_mf``,
+            ``k_mm`` only if want_macro).
     """
+    stress, tangent, dstress_dvol = response.stress, response.tangent, response.dstress_dvol
+    tets, facet_local = geometry.tets, geometry.facet_local
+    node_a, node_b = geometry.node_a, geometry.node_b
+    normal, tangent_m, tangent_l = geometry.normal, geometry.tangent_m, geometry.tangent_l
+    lever_a, lever_b = geometry.lever_a, geometry.lever_b
+    length, weight, projection = geometry.length, geometry.weight, geometry.projection
+    deps_dx, deps_de = volumetric.deps_dx, volumetric.deps_de
+    block_offset, indptr, is_fixed = pattern.block_offset, pattern.indptr, pattern.is_fixed
+    diag_pos, fixed_entries = pattern.diag_pos, pattern.fixed_entries
+    residual, k_data, force_scale, sigma_full = out.residual, out.k_data, out.force_scale, out.sigma_full
+    k_fm, k_mf, k_mm = out.k_fm, out.k_mf, out.k_mm
     nt = tets.shape[0]
     want_tangent = want_k or want_macro
     residual[:] = 0.0
@@ -659,12 +706,20 @@ class RVEOperators:
     def assemble(self, stress, tangent, dstress_dvol, ws: "Workspace", want_k: bool,
                  want_macro: bool) -> None:
         """Residual (and tangent blocks) into ``ws`` from facet tractions and tangents."""
-        assemble_rve(want_k, want_macro, stress, tangent, dstress_dvol, self.tets, self.facet_local,
-                     self.node_a, self.node_b, self.normal, self.tangent_m, self.tangent_l,
-                     self.lever_a, self.lever_b, self.length, self.weight, self.projection,
-                     ws.deps_dx, ws.deps_de, self.block_offset, self.indptr, self.is_fixed,
-                     self.diag_pos, self.fixed_entries, ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm,
-                     ws.sigma_full, ws.force_scale)
+        assemble_rve(want_k, want_macro, FacetResponse(stress, tangent, dstress_dvol), self.facet_geometry(),
+                     VolumetricDerivatives(ws.deps_dx, ws.deps_de), self.sparse_pattern(),
+                     Assembly(ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm, ws.sigma_full, ws.force_scale))
+
+    def facet_geometry(self) -> FacetGeometry:
+        """The facet arrays as one record for the kernels (built on each call: cheap, and it
+        follows attributes replaced after construction)."""
+        return FacetGeometry(self.tets, self.facet_local, self.node_a, self.node_b, self.normal, self.tangent_m,
+                             self.tangent_l, self.lever_a, self.lever_b, self.length, self.weight,
+                             self.projection)
+
+    def sparse_pattern(self) -> SparsePattern:
+        """The K_ff pattern and fixed DOFs as one record for the kernels."""
+        return SparsePattern(self.block_offset, self.indptr, self.is_fixed, self.diag_pos, self.fixed_entries)
 
     # ------------------------------------------------------------------ elastic operators
     def elastic(self, material, backend: str = "auto") -> ElasticOperators:
