@@ -36,6 +36,10 @@ import numpy as np
 from hcg_fe2.errors import InputError
 from hcg_fe2.ldpm.mandel import SQRT2, mandel_to_tensor_rows
 
+# dolfinx, ufl, basix, petsc4py and mpi4py are imported inside the functions that use them:
+# importing them initializes MPI and PETSc, and the records of this module (Dirichlet,
+# COMPONENTS) are needed to resolve configurations before any of that.
+
 log = logging.getLogger(__name__)
 
 __all__ = ["Dirichlet", "AffineDisplacement", "MacroProblem", "KSP_PREFIX", "COMPONENTS"]
@@ -102,16 +106,24 @@ class MacroProblem:
     """
 
     def __init__(self, macro_mesh, material_factory, dirichlet, reaction_surfaces=None, ksp_options=None):
+        self.macro_mesh = macro_mesh
+        self.mesh, self.comm = macro_mesh.mesh, macro_mesh.mesh.comm
+        self._build_spaces()
+        self._build_dirichlet(dirichlet)
+        self._build_reaction_surfaces(reaction_surfaces)
+        self._build_linear_solver(ksp_options)
+        self._build_material(material_factory)
+        self.set_load(0.0)
+
+    # ------------------------------------------------------------------ set-up
+    def _build_spaces(self) -> None:
+        """P1 displacement, quadrature spaces of σ_q and C_q, residual/Jacobian forms, strain expression."""
         import basix
         import ufl
-        from petsc4py import PETSc
 
-        import dolfinx.fem.petsc as fpetsc
         from dolfinx import fem
 
-        self.macro_mesh = macro_mesh
-        msh = macro_mesh.mesh
-        self.mesh, self.comm = msh, msh.comm
+        msh = self.mesh
         tdim = msh.topology.dim
         cmap = msh.topology.index_map(tdim)
         self.n_owned_cells = cmap.size_local
@@ -127,7 +139,7 @@ class MacroProblem:
         self.n_points = self.n_owned_cells
         if self.Q_sig.dofmap.index_map.size_local != self.n_points or self.Q_sig.dofmap.index_map_bs != 6:
             raise RuntimeError("unexpected quadrature-space layout (owned cells first, bs 6)")
-        self.global_index = macro_mesh.global_cell_index()
+        self.global_index = self.macro_mesh.global_cell_index()
         self.u = fem.Function(self.V, name="displacement_mm")
         self.sig_q = fem.Function(self.Q_sig, name="stress_q")
         self.C_q = fem.Function(self.Q_tan, name="tangent_q")
@@ -136,14 +148,22 @@ class MacroProblem:
         self.F_form = fem.form(ufl.inner(self.sig_q, eps_mandel(v)) * dxq)
         self.J_form = fem.form(ufl.inner(ufl.dot(self.C_q, eps_mandel(du)), eps_mandel(v)) * dxq)
         self.eps_expr = fem.Expression(eps_mandel(self.u), qpts)
-        # Dirichlet conditions
+        self._bs = self.V.dofmap.index_map_bs
+        self.n_owned_dofs = self.V.dofmap.index_map.size_local * self._bs
+
+    def _build_dirichlet(self, dirichlet) -> None:
+        """Boundary conditions: a constant per component condition, a function per affine one."""
+        from petsc4py import PETSc
+
+        from dolfinx import fem
+
         self.dirichlet = list(dirichlet)
-        fdim = tdim - 1
+        fdim = self.mesh.topology.dim - 1
         self._bc_constants, self.bcs = [], []
         self._affine = []
         for d in self.dirichlet:
             if isinstance(d, AffineDisplacement):
-                facets = macro_mesh.surface_facets(d.surface)
+                facets = self.macro_mesh.surface_facets(d.surface)
                 dofs = fem.locate_dofs_topological(self.V, fdim, facets)
                 g = fem.Function(self.V)
                 h0, h1 = np.array(d.gradient0, float), np.array(d.gradient, float)
@@ -155,25 +175,32 @@ class MacroProblem:
                 continue
             if d.component not in (0, 1, 2):
                 raise InputError(f"Dirichlet component {d.component!r} must be 0, 1 or 2")
-            facets = macro_mesh.surface_facets(d.surface)
+            facets = self.macro_mesh.surface_facets(d.surface)
             sub = self.V.sub(d.component)
             dofs = fem.locate_dofs_topological(sub, fdim, facets)
-            c = fem.Constant(msh, PETSc.ScalarType(d.value))
+            c = fem.Constant(self.mesh, PETSc.ScalarType(d.value))
             self._bc_constants.append(c)
             self.bcs.append(fem.dirichletbc(c, dofs, sub))
         if self.comm.allreduce(sum(b.dof_indices()[1] for b in self.bcs)) == 0:
             raise InputError("the Dirichlet conditions prescribe no DOF (empty surfaces?)")
+
+    def _build_reaction_surfaces(self, reaction_surfaces) -> None:
+        """Owned node blocks of every reported surface (default: the Dirichlet surfaces)."""
+        from petsc4py import PETSc
+
+        from dolfinx import fem
+
         if reaction_surfaces is None:
             reaction_surfaces = list(dict.fromkeys(d.surface for d in self.dirichlet))
         self.reaction_surfaces = list(reaction_surfaces)
-        bs = self.V.dofmap.index_map_bs
-        n_own_blocks = self.V.dofmap.index_map.size_local
+        bs = self._bs
+        fdim = self.mesh.topology.dim - 1
         self._surface_blocks = {}
         marker = self.u.vector.duplicate()
         for name in self.reaction_surfaces:
             # a rank may own a node of a surface facet that only a neighbour sees: mark the
             # located blocks (owned and ghost), add the marks onto the owners
-            blocks = fem.locate_dofs_topological(self.V, fdim, macro_mesh.surface_facets(name))
+            blocks = fem.locate_dofs_topological(self.V, fdim, self.macro_mesh.surface_facets(name))
             with marker.localForm() as loc:
                 loc.set(0.0)
                 loc.array[bs * blocks] = 1.0
@@ -184,9 +211,13 @@ class MacroProblem:
                 raise InputError(f"surface {name!r} has no nodes")
             self._surface_blocks[name] = (blocks, n_glob)
         marker.destroy()
-        self._bs = bs
-        self.n_owned_dofs = n_own_blocks * bs
-        # linear algebra
+
+    def _build_linear_solver(self, ksp_options) -> None:
+        """Matrix, vectors and the KSP under ``KSP_PREFIX`` (user PETSc options take precedence)."""
+        from petsc4py import PETSc
+
+        import dolfinx.fem.petsc as fpetsc
+
         self.A = fpetsc.create_matrix(self.J_form)
         self.b = fpetsc.create_vector(self.F_form)
         self.b_int = self.b.duplicate()
@@ -205,7 +236,10 @@ class MacroProblem:
         self.ksp.setFromOptions()
         for k in added:  # do not leak this problem's defaults into the next one
             opts.delValue(k)
-        # material
+        self._fpetsc, self._PETSc = fpetsc, PETSc
+
+    def _build_material(self, material_factory) -> None:
+        """The Gauss-point material of the owned points, committed solution and counters."""
         self.material = material_factory(self.n_points, self.global_index.copy())
         if self.material.n_points != self.n_points:
             raise RuntimeError("the material factory returned a material of the wrong size")
@@ -214,9 +248,7 @@ class MacroProblem:
         self.last_strain = np.zeros((self.n_points, 6))
         self.timers = {"strain": 0.0, "material": 0.0, "assemble": 0.0, "solve": 0.0}
         self.n_material_calls = 0
-        self._fpetsc, self._PETSc = fpetsc, PETSc
         self._dg0 = None
-        self.set_load(0.0)
 
     # ------------------------------------------------------------------ load
     def set_load(self, lam: float) -> None:
