@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""LDPM kernels on plain arrays (Numba): tessellation, placement, facet law, forces, mass, time step.
+"""LDPM kernels on plain arrays (Numba): tessellation, placement, signed distance to the shapes,
+facet law, kinematics, forces, mass, time step; Mandel notation (``mandel``).
 
 Never imports dolfinx or MPI; every kernel has a slow NumPy twin in ``tests/``.
 """
