@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""Slow NumPy twin of :func:`hcg_fe2.ldpm.contact.contact_forces` (docs/contact.md §1–2).
+"""Slow NumPy twin of :func:`hcg_fe2.ldpm.contact.contact_forces` (docs/contact.md, 'Geometry and gap' and 'Contact law').
 
 Written from the equations, node by node with vector operations, sharing no code with the
 Numba kernel. Returns new arrays instead of updating in place.

@@ -29,7 +29,7 @@ from hcg_fe2.errors import InputError, require_positive
 from hcg_fe2.ldpm.contact import ContactState, contact_forces, contact_stiffness_rows
 from hcg_fe2.ldpm.forces import elastic_stiffness_row_sums
 
-#: Default ratio k_n / (translational Gershgorin row sum of the node); see docs/contact.md §3.
+#: Default ratio k_n / (translational Gershgorin row sum of the node); see docs/contact.md, 'Penalty stiffness and the time step'.
 DEFAULT_PENALTY_FACTOR = 1.0
 #: Default Coulomb friction coefficient steel on concrete.
 DEFAULT_FRICTION = 0.5
@@ -253,7 +253,7 @@ class PlateContact(Attachment):
     Penalty: k_n = penalty_factor × R, R = max translational Gershgorin row sum of the node
     (facets assembled over ranks), k_t = tangential_penalty_ratio × k_n. The rows are returned
     by :meth:`stiffness_rows`, so the solver's step includes them: a candidate node's own
-    stable step shrinks by 1/√(1 + penalty_factor) (k_t = k_n), see docs/contact.md §3.
+    stable step shrinks by 1/√(1 + penalty_factor) (k_t = k_n), see docs/contact.md, 'Penalty stiffness and the time step'.
     """
 
     def __init__(self, plate: RigidPlate):

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: MIT
-"""Node-to-rigid-plane penalty contact with Coulomb friction (docs/contact.md §1–2).
+"""Node-to-rigid-plane penalty contact with Coulomb friction (docs/contact.md, 'Geometry and gap' and 'Contact law').
 
 Owns, on plain arrays, the contact forces that a flat rectangular rigid face (a loading or
 support plate) exerts on a set of candidate nodes, and the per-node contact state (tangential
