@@ -20,6 +20,7 @@ from pathlib import Path
 
 from hcg_fe2 import __version__
 from hcg_fe2 import parallel
+from hcg_fe2.config import steps_argument
 from hcg_fe2.errors import InputError
 
 #: Accepted ``--log-level`` values (case-insensitive).
@@ -172,17 +173,6 @@ def _cmd_run(args) -> int:
               f"energy error: {summary.energy_error:.3e}\nwall time: {summary.wall_time:.1f} s\n"
               f"outputs: {summary.outdir}/history.csv, run.json, load_displacement.png, fields.xdmf, facets.pvd")
     return 0
-
-
-def steps_argument(text: str) -> int:
-    """argparse type of ``--max-steps``: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,6 +8,8 @@ ones, before any work. Does not own what the entries mean (each runner does).
 """
 from __future__ import annotations
 
+import argparse
+
 import copy
 import tomllib
 from pathlib import Path
@@ -97,3 +99,14 @@ def require(config: dict, key: str, where: str):
     if key not in config:
         raise InputError(f"missing {key!r} in {where}")
     return config[key]
+
+
+def steps_argument(text: str) -> int:
+    """argparse type of ``--max-steps``: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0")
+    return value

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml, steps_argument
 from hcg_fe2.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -560,8 +560,6 @@ def add_subparser(sub) -> None:
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration entry, e.g. --set load.steps=20 (repeatable)")
     f.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
-    from hcg_fe2.cli import steps_argument
-
     f.add_argument("--max-steps", type=steps_argument, default=None, help="stop after this many increments (testing)")
     f.add_argument("--force", action="store_true",
                    help="restart even with --set/config changes that alter the physics")

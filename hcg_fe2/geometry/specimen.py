@@ -20,7 +20,8 @@ import numpy as np
 from hcg_fe2.errors import InputError, require_positive
 from hcg_fe2.geometry.gmsh_mesh import build_surface_mesh, tetrahedralize
 from hcg_fe2.geometry.mix import sample_fuller_diameters
-from hcg_fe2.ldpm.placement import place_particles
+from hcg_fe2.geometry.reinforcement import discretize
+from hcg_fe2.ldpm.placement import obstacle_sample_spacing, place_particles
 from hcg_fe2.ldpm.tessellation import build_facets, cell_properties, clean_tets
 
 log = logging.getLogger(__name__)
@@ -231,7 +232,7 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
         surface_spacing: target surface-node spacing, mm, in [d0, 2·d0]; default 1.5·d0.
         force: generate even beyond the size limit of :func:`check_generation_size`.
         bars: optional steel bars (``hcg_fe2.geometry.reinforcement.Bar``) that the aggregates
-            keep clear of (gap 0.2·d0 between particle and bar surfaces); their volume is taken
+            keep clear of (no overlap anywhere; a gap of 0.2·d0 at the bars' sample points); their volume is taken
             out of the concrete volume that sets the aggregate content.
 
     Raises:
@@ -260,9 +261,6 @@ def generate_specimen(mix, shape, seed: int, *, surface_spacing: float | None = 
     diameters = sample_fuller_diameters(mix, target, rng)
     obstacles = None
     if bars:
-        from hcg_fe2.geometry.reinforcement import discretize
-        from hcg_fe2.ldpm.placement import obstacle_sample_spacing
-
         gap = 0.2 * d0
         spacing_o = obstacle_sample_spacing(0.5 * d0, 0.5 * min(b.diameter for b in bars), gap)
         obstacles = discretize(bars, 1e9).sample_points(spacing_o)

@@ -33,6 +33,17 @@ CHECKPOINT_FILE = "checkpoint.npz"
 _MANIFEST = "__manifest__"
 
 
+def json_default(obj):
+    """``json.dump`` fallback: NumPy scalars and arrays as Python numbers and lists."""
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
 def checkpoint_file(outdir) -> Path:
     """``outdir/checkpoint/checkpoint.npz``."""
     return Path(outdir) / CHECKPOINT_FOLDER / CHECKPOINT_FILE
@@ -80,8 +91,6 @@ def write_checkpoint(outdir, arrays: dict, manifest: dict) -> Path:
     Returns:
         The path written.
     """
-    from hcg_fe2.io.results import json_default
-
     path = checkpoint_file(outdir)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(path.parent)

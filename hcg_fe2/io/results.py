@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hcg_fe2.io.checkpoint import CHECKPOINT_FOLDER, has_checkpoint, json_default, remove_stale_temporaries
 from hcg_fe2.errors import InputError
 from hcg_fe2.io.atomic import atomic_open, atomic_path
 
@@ -37,17 +38,6 @@ def versions() -> dict:
         except ImportError:  # pragma: no cover - part of the Debian stack
             pass
     return out
-
-
-def json_default(obj):
-    """``json.dump`` fallback: NumPy scalars and arrays as Python numbers and lists."""
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
 
 
 def write_json(path, info: dict) -> None:
@@ -206,7 +196,6 @@ def prepare_run_folder(args, resolve_config, command: str, comm=None):
     Returns:
         (outdir Path, resolved configuration dict).
     """
-    from hcg_fe2.io.checkpoint import CHECKPOINT_FOLDER, has_checkpoint, remove_stale_temporaries
 
     restart = getattr(args, "restart", None)
     if restart:
