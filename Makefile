@@ -12,4 +12,5 @@ bench: setup
 	.venv/bin/python benchmarks/bench_geometry.py
 	.venv/bin/python benchmarks/bench_discrete.py
 	.venv/bin/python benchmarks/bench_rve.py
+	.venv/bin/python benchmarks/bench_reinforcement.py
 	mpirun --allow-run-as-root --oversubscribe -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2.py
