@@ -36,7 +36,7 @@ from hcg_fe2.log import setup_logging
 from hcg_fe2.parallel import install_abort_handler
 
 CONFIGS = Path(__file__).parent / "configs"
-QUICK = {"beam": "B2", "models": ["cg"], "set": ["solver.duration=0.004", "output.every=50",
+QUICK = {"beam": "B2", "models": ["cg"], "set": ["solver.duration=0.003", "output.every=50",
                                                  "output.fields_every=3600", "output.checkpoint_every=0",
                                                  "output.progress_every=500"]}
 
@@ -86,7 +86,7 @@ def model_summary(folder: Path, comm_size: int, wall: float) -> dict:
     h = read_history(folder / "history.csv")
     info = json.loads((folder / "run.json").read_text())
     load = h["driven_plates.load_N"]
-    supports = -(h["support_left.Fz_N"] + h["support_right.Fz_N"])
+    supports = h["support_left.Fz_N"] + h["support_right.Fz_N"]  # plates on the concrete, +z
     k = int(np.argmax(load))
     steps, total = int(info["steps"]), int(round(info["config"]["solver"]["duration"] / info["time_step_s"]))
     loop_wall = wall - info.get("setup_time_s", 0.0)

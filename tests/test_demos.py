@@ -88,10 +88,22 @@ def check_discrete_benchmarks(out: Path) -> None:
     assert report["max_energy_error"] < 0.01
 
 
+def check_deep_beam(out: Path) -> None:
+    """B2 CG over the first 3 ms: the supports carry the plates' load (quasi-static, 5 %), the
+    energy balance holds (1e-3), the bars are stressed but elastic this early."""
+    m = json.loads((out / "summary.json").read_text())["models"]["cg"]
+    assert m["finished"] and m["final_load_kN"] > 10.0
+    assert abs(m["final_support_reaction_kN"] / m["final_load_kN"] - 1.0) < 0.05
+    assert m["final_energy_error"] < 1e-3
+    assert 0.0 < m["steel_max_stress_MPa"] < 376.0
+    assert (out / "load_deflection.png").stat().st_size > 0
+
+
 CASES = {
     "geometry": DemoCase("demo_geometry.py", check_geometry),
     "fe2_prism": DemoCase("demo_fe2_prism.py", check_fe2_prism),
     "discrete_benchmarks": DemoCase("demo_discrete_benchmarks.py", check_discrete_benchmarks),
+    "deep_beam": DemoCase("demo_deep_beam.py", check_deep_beam),
 }
 
 

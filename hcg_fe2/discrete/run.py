@@ -205,7 +205,7 @@ def _load_specimen(cfg, comm):
     g = spec["generate"]
     shape = make_shape(g.get("shape", "prism"), g.get("size"))
     bars = None
-    if cfg.get("reinforcement"):
+    if cfg.get("reinforcement") and cfg["reinforcement"].get("aggregates_clear_of_bars", True):
         from hcg_fe2.geometry.reinforcement import bars_from_config
 
         bars = bars_from_config(cfg["reinforcement"], shape.bounds())
@@ -601,9 +601,12 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
             if r.progress_every and (k % r.progress_every == 0 or k == r.n_steps):
                 rate = (k - start_step) / max(time.perf_counter() - t_loop, 1e-9)
                 eta = (r.n_steps - k) / max(rate, 1e-9)
-                load = row[1 + 6 + 2] if len(row) > 9 else float("nan")
-                log.info("step %d/%d  t = %.4e s  %s.Fz = %.4g N  energy error %.2e  %.0f steps/s  ETA %.0f s",
-                         k, r.n_steps, row[0], next(iter(r.sets)), load, row[-1], rate, eta)
+                if "driven_plates.load_N" in r.columns:
+                    label, load = "plate load", row[r.columns.index("driven_plates.load_N")]
+                else:
+                    label, load = f"{next(iter(r.sets))}.Fz", row[1 + 6 + 2] if len(row) > 9 else float("nan")
+                log.info("step %d/%d  t = %.4e s  %s = %.4g N  energy error %.2e  %.0f steps/s  ETA %.0f s",
+                         k, r.n_steps, row[0], label, load, row[-1], rate, eta)
         if r.fields_every and k % r.fields_every == 0:
             r.write_fields()
         if r.checkpoint_every and k % r.checkpoint_every == 0:

@@ -16,7 +16,7 @@ Configuration (all lengths mm, stresses MPa)::
     [reinforcement]
     preset = "B10"                 # optional: a Kosa deep-beam layout (bars, stirrups, plates)
     element_length = 20.0          # target beam-element length (default: 1.5·d0 of the mix)
-    clearance = 1.0                # extra gap between aggregate surface and bar surface (mm)
+    aggregates_clear_of_bars = true   # generated specimens: no aggregate overlaps a bar
     steel = {youngs_modulus = 2e5, hardening_modulus = 1500, density = 7.85e-9}
     [[reinforcement.bar]]          # a straight bar (or polyline with `points`)
     name = "tie"; start = [0, 50, 50]; end = [300, 50, 50]; diameter = 12 (or area = 113); yield_stress = 500
@@ -160,8 +160,8 @@ _LAYER = {"name": None, "count": None, "diameter": None, "area": None, "yield_st
           "y_cover": None, "x_cover": None, "y": None}
 _STIRRUPS = {"name": None, "spacing": None, "diameter": None, "area": None, "yield_stress": None,
              "x_range": None, "cover": None, "first": None}
-SCHEMA = {k: ANY for k in ("preset", "element_length", "clearance", "steel", "rotational_inertia_scaling", "bar",
-                            "layer", "stirrups")}
+SCHEMA = {k: ANY for k in ("preset", "element_length", "steel", "rotational_inertia_scaling", "bar",
+                            "layer", "stirrups", "aggregates_clear_of_bars")}
 
 
 def _schema(keys: dict) -> dict:
