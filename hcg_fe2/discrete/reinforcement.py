@@ -23,6 +23,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from mpi4py import MPI
 
 from hcg_fe2.discrete.explicit import Attachment, AttachmentEnergies
@@ -123,6 +124,12 @@ class EmbeddedBars(Attachment):
         self.hosted = np.flatnonzero(hosted)
         self.host_local = part.tets_local[order[pos[self.hosted]]] if self.hosted.size else np.zeros((0, 4), int)
         self.host_weights = bond.weights[self.hosted]
+        # P (n_local × nb): u_b = Pᵀ u for the bar nodes hosted here (0 for the others), and the
+        # bar forces go back as f += P f_b
+        self.embed = sp.csr_matrix((self.host_weights.reshape(-1), (self.host_local.reshape(-1),
+                                                                   np.repeat(self.hosted, 4))),
+                                   shape=(part.n_local_nodes, nb))
+        self.embed_t = self.embed.T.tocsr()
         self.u_bar = np.zeros((nb, 3))
         self.theta_bar = np.zeros((nb, 3))
         self.omega = np.zeros((nb, 3))
@@ -149,9 +156,7 @@ class EmbeddedBars(Attachment):
 
     def stiffness_rows(self) -> np.ndarray:
         out = np.zeros((self.part.n_local_nodes, 6))
-        for k in range(4):
-            np.add.at(out, (self.host_local[:, k], slice(0, 3)),
-                      self.host_weights[:, k, None] * self.rows[self.hosted, :3])
+        out[:, :3] = self.embed @ self.rows[:, :3]
         return out
 
     def stable_time_step(self, dt_ldpm: float) -> float:
@@ -173,9 +178,7 @@ class EmbeddedBars(Attachment):
         return dt_bar
 
     def add_forces(self, time: float, u: np.ndarray, theta: np.ndarray, out: np.ndarray) -> None:
-        ub = np.zeros_like(self.u_bar)
-        if self.hosted.size:
-            ub[self.hosted] = np.einsum("bi,bik->bk", self.host_weights, u[self.host_local])
+        ub = np.ascontiguousarray(self.embed_t @ u)
         if self.comm.size > 1:
             self.comm.Allreduce(MPI.IN_PLACE, ub, op=MPI.SUM)
         self.u_bar = ub
@@ -183,9 +186,7 @@ class EmbeddedBars(Attachment):
         f[:] = 0.0
         bar_forces(self.u_bar, self.theta_bar, self.elements, self.state, self.state, f)
         self.moment = f[:, 3:].copy()
-        fh = f[self.hosted, :3]
-        for k in range(4):
-            np.add.at(out, (self.host_local[:, k], slice(0, 3)), self.host_weights[:, k, None] * fh)
+        out[:, :3] += self.embed @ f[:, :3]
 
     def advance(self, dt: float, damping: float) -> None:
         acc = -self.moment / self.inertia - damping * self.omega

@@ -173,7 +173,7 @@ def contact_forces(x, point, normal, axis_1, axis_2, half_size, k_n, k_t, fricti
     p, n, a1, a2 = (_vec3(k, v) for k, v in (("point", point), ("normal", normal), ("axis_1", axis_1),
                                              ("axis_2", axis_2)))
     frame = np.stack([n, a1, a2])
-    if not np.allclose(frame @ frame.T, np.eye(3), atol=1e-10):
+    if float(np.abs(frame @ frame.T - np.eye(3)).max()) > 1e-10:  # (np.allclose costs ~0.1 ms a call)
         raise InputError("normal, axis_1, axis_2 must be orthonormal")
     h = np.asarray(half_size, dtype=np.float64)
     if h.shape != (2,) or not np.all(h > 0.0):
