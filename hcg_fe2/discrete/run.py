@@ -20,6 +20,7 @@ import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError, require_positive, require_range
+from hcg_fe2.io.checkpoint import read_checked_collectively
 from hcg_fe2.ldpm.facet_law import facet_damage
 
 log = logging.getLogger(__name__)
@@ -415,17 +416,7 @@ class DiscreteRun:
         Rank 0 checks the file first and every rank gets the same verdict, so a bad checkpoint
         is one clean InputError on all ranks.
         """
-        error, arrays, manifest = None, None, None
-        if self.comm.rank == 0:
-            try:
-                arrays, manifest = self._read_checked_checkpoint()
-            except InputError as err:
-                error = str(err)
-        error = self.comm.bcast(error, root=0)
-        if error is not None:
-            raise InputError(error)
-        if self.comm.rank != 0:
-            arrays, manifest = self._read_checked_checkpoint()
+        arrays, manifest = read_checked_collectively(self.comm, self._read_checked_checkpoint)
         self.restore_arrays(arrays)
         for c in self.checkpoint_components:
             c.restore_arrays(arrays)

@@ -28,6 +28,7 @@ import numpy as np
 
 from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml, steps_argument
 from hcg_fe2.errors import InputError
+from hcg_fe2.io.checkpoint import read_checked_collectively
 
 log = logging.getLogger(__name__)
 
@@ -443,17 +444,7 @@ class FE2Run:
         from hcg_fe2.fe2.newton import StepRecord
         from hcg_fe2.io.checkpoint import unpickled
 
-        error, arrays, manifest = None, None, None
-        if self.comm.rank == 0:
-            try:
-                arrays, manifest = self._read_checked_checkpoint()
-            except InputError as err:
-                error = str(err)
-        error = self.comm.bcast(error, root=0)
-        if error is not None:
-            raise InputError(error)
-        if self.comm.rank != 0:
-            arrays, manifest = self._read_checked_checkpoint()
+        arrays, manifest = read_checked_collectively(self.comm, self._read_checked_checkpoint)
         p, s = self.problem, self.solver
         idx = self._node_input_index()
         p.u.x.array[:] = arrays["u"][idx].ravel()

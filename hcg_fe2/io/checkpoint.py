@@ -152,3 +152,19 @@ def read_checkpoint(outdir, required_arrays=(), required_keys=()) -> tuple:
         raise InputError(f"checkpoint {path}: {len(rows)} history rows, the manifest says "
                          f"{manifest['history_rows']}: refusing to restart from an inconsistent checkpoint")
     return arrays, manifest
+
+
+def read_checked_collectively(comm, read):
+    """``read()`` → (arrays, manifest) on rank 0 first; an InputError there is raised on every
+    rank with the same message (one clean refusal, no rank left waiting), else every other rank
+    reads too."""
+    error, result = None, None
+    if comm.rank == 0:
+        try:
+            result = read()
+        except InputError as err:
+            error = str(err)
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise InputError(error)
+    return result if comm.rank == 0 else read()
