@@ -98,7 +98,13 @@ def _cmd_generate(args) -> int:
         from hcg_fe2.geometry.specimen import generate_specimen
 
         shape = make_shape(args.shape, args.size)
-        spec = generate_specimen(mix, shape, args.seed, surface_spacing=args.surface_spacing, force=args.force)
+        bars = None
+        if args.reinforcement:
+            from hcg_fe2.geometry.reinforcement import bars_from_config
+
+            bars = bars_from_config({"preset": args.reinforcement}, shape.bounds())
+        spec = generate_specimen(mix, shape, args.seed, surface_spacing=args.surface_spacing, force=args.force,
+                                 bars=bars)
     out = save_specimen(spec, args.output) if args.output else None
     if args.vtk:
         _export_vtk(spec, Path(args.vtk))
@@ -196,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="surface-node spacing in mm, within [d0, 2·d0] (default 1.5·d0)")
     g.add_argument("-o", "--output", default=None, help="output HDF5 file (.h5)")
     g.add_argument("--vtk", default=None, help="also write particles/facets/cells VTU files into this folder")
+    g.add_argument("--reinforcement", default=None, metavar="PRESET",
+                   help="keep the aggregates clear of the bars of a deep-beam layout (B2, B8, B10–B13)")
     g.add_argument("--force", action="store_true",
                    help="generate even beyond the size limit (estimated particles or memory)")
     g.set_defaults(func=_cmd_generate)
