@@ -20,7 +20,10 @@ from pathlib import Path
 
 from hcg_fe2 import __version__
 from hcg_fe2 import parallel
-from hcg_fe2.config import steps_argument
+from hcg_fe2.cg import run as cg_run
+from hcg_fe2.discrete import run as discrete_run
+from hcg_fe2.fe2 import run as fe2_run
+from hcg_fe2.rve import run as rve_run
 from hcg_fe2.errors import InputError
 
 #: Accepted ``--log-level`` values (case-insensitive).
@@ -165,22 +168,6 @@ def _cmd_export(args) -> int:
     return 0
 
 
-def _cmd_run(args) -> int:
-    from mpi4py import MPI
-
-    from hcg_fe2.discrete.run import resolve_config, run
-    from hcg_fe2.io.results import prepare_run_folder
-
-    comm = MPI.COMM_WORLD
-    outdir, cfg = prepare_run_folder(args, resolve_config, "run", comm)
-    summary = run(cfg, outdir, comm, restart=bool(args.restart), max_steps=args.max_steps)
-    if comm.rank == 0:
-        print(f"steps: {summary.steps}\ntime: {summary.time:.6e} s (Δt = {summary.time_step:.4e} s)\n"
-              f"energy error: {summary.energy_error:.3e}\nwall time: {summary.wall_time:.1f} s\n"
-              f"outputs: {summary.outdir}/history.csv, run.json, load_displacement.png, fields.xdmf, facets.pvd")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hcg-fe2", description="Multiscale LDPM for concrete (mm, N, MPa, s, t).")
     p.add_argument("--version", action="version", version=f"hcg_fe2 {__version__}")
@@ -216,24 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--vtk", default=None, help="also write VTU files into this folder")
     w.set_defaults(func=_cmd_import)
 
-    r = sub.add_parser("run", help="run a discrete LDPM test from a TOML configuration (mpirun-able)")
-    r.add_argument("config", nargs="?", default=None, help="run configuration (TOML, schema in README)")
-    r.add_argument("--outdir", default=None, help="output folder")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a configuration entry, e.g. --set solver.duration=0.001 (repeatable)")
-    r.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
-    r.add_argument("--max-steps", type=steps_argument, default=None, help="stop after this many steps (testing)")
-    r.add_argument("--force", action="store_true",
-                   help="restart even with --set/config changes that alter the physics")
-    r.set_defaults(func=_cmd_run)
-
-    from hcg_fe2.cg.run import add_cli as _add_cg
-    from hcg_fe2.fe2.run import add_subparser as _add_fe2
-    from hcg_fe2.rve.run import add_cli as _add_rve
-
-    _add_rve(sub)
-    _add_fe2(sub)
-    _add_cg(sub)
+    for add_cli in (discrete_run.add_cli, rve_run.add_cli, fe2_run.add_cli, cg_run.add_cli):
+        add_cli(sub)
 
     i = sub.add_parser("info", help="print the summary of a specimen HDF5 file")
     i.add_argument("file")

@@ -110,3 +110,26 @@ def steps_argument(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0")
     return value
+
+
+def add_run_command(subparsers, name: str, help: str, func, *, example: str, restartable: bool = False):
+    """Register a run-style subcommand of ``hcg-fe2`` — the one way every runner registers.
+
+    Arguments: ``config`` (TOML), ``--outdir``, ``--set KEY=VALUE`` (repeatable; ``example`` shows
+    one), and for ``restartable`` runs ``--restart DIR``, ``--max-steps N`` and ``--force``.
+    Returns the subparser (for extra arguments).
+    """
+    p = subparsers.add_parser(name, help=help)
+    p.add_argument("config", nargs="?" if restartable else None, default=None,
+                   help="configuration (TOML, schema in docs/configuration.md)")
+    p.add_argument("--outdir", default=None, required=not restartable, help="output folder")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help=f"override a configuration entry, e.g. --set {example} (repeatable)")
+    if restartable:
+        p.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
+        p.add_argument("--max-steps", type=steps_argument, default=None,
+                       help="stop after this many steps/increments in total (testing)")
+        p.add_argument("--force", action="store_true",
+                       help="restart even with --set/config changes that alter the physics")
+    p.set_defaults(func=func)
+    return p

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -200,10 +200,5 @@ def cmd_calibrate(args) -> int:
 
 def add_cli(subparsers) -> None:
     """Register ``cg-calibrate`` on the ``hcg-fe2`` subparsers."""
-    c = subparsers.add_parser("cg-calibrate", help="identify coarse-grained facet parameters from fine-scale "
-                                                   "periodic RVE responses (HCG)")
-    c.add_argument("config", help="calibration configuration (TOML, schema in README)")
-    c.add_argument("--outdir", required=True, help="output folder")
-    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a configuration entry, e.g. --set coarse_graining_factor=1.5 (repeatable)")
-    c.set_defaults(func=cmd_calibrate)
+    add_run_command(subparsers, "cg-calibrate", "identify coarse-grained facet parameters from fine-scale "
+                    "periodic RVE responses (HCG)", cmd_calibrate, example="coarse_graining_factor=1.5")

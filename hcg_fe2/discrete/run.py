@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.io.checkpoint import read_checked_collectively
 from hcg_fe2.ldpm.facet_law import facet_damage
@@ -632,3 +632,25 @@ def read_history(path) -> dict:
     from hcg_fe2.io.results import read_history_csv
 
     return read_history_csv(path)
+
+
+def cmd_run(args) -> int:
+    """``hcg-fe2 run``: resolve, run (or restart) and print the summary (collective)."""
+    from mpi4py import MPI
+
+    from hcg_fe2.io.results import prepare_run_folder
+
+    comm = MPI.COMM_WORLD
+    outdir, cfg = prepare_run_folder(args, resolve_config, "run", comm)
+    summary = run(cfg, outdir, comm, restart=bool(args.restart), max_steps=args.max_steps)
+    if comm.rank == 0:
+        print(f"steps: {summary.steps}\ntime: {summary.time:.6e} s (Δt = {summary.time_step:.4e} s)\n"
+              f"energy error: {summary.energy_error:.3e}\nwall time: {summary.wall_time:.1f} s\n"
+              f"outputs: {summary.outdir}/history.csv, run.json, load_displacement.png, fields.xdmf, facets.pvd")
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    """Register ``run`` on the ``hcg-fe2`` subparsers."""
+    add_run_command(subparsers, "run", "run a discrete LDPM test from a TOML configuration (mpirun-able)", cmd_run,
+                    example="solver.duration=0.001", restartable=True)

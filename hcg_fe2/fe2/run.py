@@ -14,7 +14,7 @@ reports on rank 0, checkpoints/restart, and the output files of a run folder:
 * ``load_displacement.png``; ``checkpoint/checkpoint.npz`` (one atomic file, partition
   independent: nodes by input index, Gauss points by global cell).
 
-:func:`add_subparser` registers the ``fe2`` subcommand on the ``hcg-fe2`` parser.
+`add_cli` registers the ``fe2`` subcommand on the ``hcg-fe2`` parser.
 """
 from __future__ import annotations
 
@@ -26,13 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml, steps_argument
+from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
 from hcg_fe2.io.checkpoint import read_checked_collectively
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SCHEMA", "resolve_config", "run", "FE2Summary", "read_history", "add_subparser", "cmd_fe2",
+__all__ = ["SCHEMA", "resolve_config", "run", "FE2Summary", "read_history", "add_cli", "cmd_fe2",
            "build_material_factory"]
 
 MODELS = ("rve", "ldpm_elastic", "isotropic_elastic", "damage_hardening")
@@ -542,16 +542,7 @@ def cmd_fe2(args) -> int:
     return 0 if s.completed else 1
 
 
-def add_subparser(sub) -> None:
+def add_cli(subparsers) -> None:
     """Register ``fe2`` on the ``hcg-fe2`` subparsers (``sub = parser.add_subparsers(...)``)."""
-    f = sub.add_parser("fe2", help="run an FE² test (macro DOLFINx + RVE per Gauss point) from a TOML "
-                                   "configuration (mpirun-able)")
-    f.add_argument("config", nargs="?", default=None, help="FE² configuration (TOML, schema in README)")
-    f.add_argument("--outdir", default=None, help="output folder")
-    f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a configuration entry, e.g. --set load.steps=20 (repeatable)")
-    f.add_argument("--restart", default=None, metavar="DIR", help="resume the run in DIR from its checkpoint")
-    f.add_argument("--max-steps", type=steps_argument, default=None, help="stop after this many increments (testing)")
-    f.add_argument("--force", action="store_true",
-                   help="restart even with --set/config changes that alter the physics")
-    f.set_defaults(func=cmd_fe2)
+    add_run_command(subparsers, "fe2", "run an FE² test (macro DOLFINx + RVE per Gauss point) from a TOML "
+                    "configuration (mpirun-able)", cmd_fe2, example="load.steps=20", restartable=True)

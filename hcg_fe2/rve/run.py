@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError, RunError
 from hcg_fe2.io.results import read_history_csv, save_figure, versions, write_history_csv, write_json
 
@@ -301,9 +301,5 @@ def main_rve(args) -> int:
 
 def add_cli(subparsers) -> None:
     """Add the ``rve`` subcommand to an ``argparse`` subparsers object (handler: :func:`main_rve`)."""
-    r = subparsers.add_parser("rve", help="run a periodic-RVE loading path (mixed control) from a TOML file")
-    r.add_argument("config", help="RVE run configuration (TOML, schema in README)")
-    r.add_argument("--outdir", required=True, help="output folder")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a configuration entry, e.g. --set path.increments=20 (repeatable)")
-    r.set_defaults(func=main_rve)
+    add_run_command(subparsers, "rve", "run a periodic-RVE loading path (mixed control) from a TOML file",
+                    main_rve, example="path.increments=20")
