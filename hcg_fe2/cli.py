@@ -18,21 +18,28 @@ import time
 import traceback
 from pathlib import Path
 
-from hcg_fe2 import __version__
-from hcg_fe2 import parallel
+from hcg_fe2 import parallel, __version__
 from hcg_fe2.cg import run as cg_run
 from hcg_fe2.discrete import run as discrete_run
+from hcg_fe2.errors import InputError, require_positive
 from hcg_fe2.fe2 import run as fe2_run
+from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.periodic import generate_periodic_rve
+from hcg_fe2.geometry.reinforcement import bars_from_config
+from hcg_fe2.geometry.shapes import make_shape
+from hcg_fe2.geometry.specimen import check_generation_size, generate_specimen
+from hcg_fe2.geometry.workbench import import_workbench
+from hcg_fe2.io.hdf5 import load_specimen, save_specimen
+from hcg_fe2.io.results import check_output_folder
+from hcg_fe2.io.vtk import write_cells_vtu, write_facets_vtu, write_particles_vtu
+from hcg_fe2.log import setup_logging
 from hcg_fe2.rve import run as rve_run
-from hcg_fe2.errors import InputError
 
 #: Accepted ``--log-level`` values (case-insensitive).
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
 def _load_mix(value: str):
-    from hcg_fe2.geometry.mix import mix_from_config
-
     return mix_from_config(value)
 
 
@@ -68,43 +75,29 @@ def _check_output(path: str | None) -> None:
         raise InputError(f"-o/--output = {path!r} must end in .h5 or .hdf5")
     if Path(path).is_dir():
         raise InputError(f"-o/--output = {path!r} is a folder, not a file")
-    from hcg_fe2.io.results import check_output_folder
 
     check_output_folder(Path(path).absolute().parent, f"-o/--output {path!r}: folder")
 
 
 def _cmd_generate(args) -> int:
-    from hcg_fe2.geometry.shapes import make_shape
-    from hcg_fe2.io.hdf5 import save_specimen
-
     _check_output(args.output)
     if args.seed < 0:
         raise InputError(f"--seed = {args.seed} must be an integer >= 0")
     if args.vtk:
-        from hcg_fe2.io.results import check_output_folder
-
         check_output_folder(args.vtk, "--vtk")
-    from hcg_fe2.geometry.specimen import check_generation_size
 
     mix = _load_mix(args.mix)
     t0 = time.perf_counter()
     if args.shape.replace("-", "_") in ("periodic", "periodic_rve", "rve"):
-        from hcg_fe2.errors import require_positive
-        from hcg_fe2.geometry.periodic import generate_periodic_rve
-
         if not args.size or len(args.size) != 1:
             raise InputError("--size for a periodic RVE takes one number: the box length L (mm)")
         box = require_positive("--size (box length L)", args.size[0], "mm")
         check_generation_size(mix, box**3, 0.0, force=args.force)
         spec = generate_periodic_rve(mix, box, args.seed)
     else:
-        from hcg_fe2.geometry.specimen import generate_specimen
-
         shape = make_shape(args.shape, args.size)
         bars = None
         if args.reinforcement:
-            from hcg_fe2.geometry.reinforcement import bars_from_config
-
             bars = bars_from_config({"preset": args.reinforcement}, shape.bounds())
         spec = generate_specimen(mix, shape, args.seed, surface_spacing=args.surface_spacing, force=args.force,
                                  bars=bars)
@@ -116,13 +109,8 @@ def _cmd_generate(args) -> int:
 
 
 def _cmd_import(args) -> int:
-    from hcg_fe2.geometry.workbench import import_workbench
-    from hcg_fe2.io.hdf5 import save_specimen
-
     _check_output(args.output)
     if args.vtk:
-        from hcg_fe2.io.results import check_output_folder
-
         check_output_folder(args.vtk, "--vtk")
     if args.d0 is not None and args.d0 <= 0:
         raise InputError(f"--d0 = {args.d0} must be > 0 mm")
@@ -137,16 +125,12 @@ def _cmd_import(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from hcg_fe2.io.hdf5 import load_specimen
-
     spec = load_specimen(args.file)
     print(json.dumps(spec.summary(), indent=2))
     return 0
 
 
 def _export_vtk(spec, outdir: Path) -> None:
-    from hcg_fe2.io.vtk import write_cells_vtu, write_facets_vtu, write_particles_vtu
-
     outdir.mkdir(parents=True, exist_ok=True)
     particles = spec.diameters > 0
     write_particles_vtu(outdir / "particles.vtu", spec.nodes[particles], spec.diameters[particles])
@@ -157,10 +141,6 @@ def _export_vtk(spec, outdir: Path) -> None:
 
 
 def _cmd_export(args) -> int:
-    from hcg_fe2.io.hdf5 import load_specimen
-
-    from hcg_fe2.io.results import check_output_folder
-
     check_output_folder(args.outdir)
     spec = load_specimen(args.file)
     _export_vtk(spec, Path(args.outdir))
@@ -234,8 +214,6 @@ def _remove_folders(folders) -> None:
 
 def main(argv=None) -> int:
     """Run ``hcg-fe2`` with ``argv``; returns the exit status (0 ok, 1 failure, 2 bad input)."""
-    from hcg_fe2.log import setup_logging
-
     parser = build_parser()
     args = parser.parse_args(argv)
     world = parallel.install_abort_handler()   # None on one rank

@@ -10,8 +10,7 @@ still a dependency). The tests assert:
   except ``hcg_fe2.errors`` (``InputError`` for bad input), and never dolfinx, MPI or PETSc;
 * the layer order (data flow) below: a module imports only its own sub-package and lower layers,
   never a higher layer or a peer of its own layer (``discrete`` and ``rve`` are peers);
-* the kernel, geometry, RVE, HCG and FE² modules import the package's own modules at the top of
-  the file (the ``run`` modules, the command-line runners, are checked by their own owners).
+* every module imports the package's own modules at the top of the file.
 """
 from __future__ import annotations
 
@@ -42,7 +41,8 @@ LAYERS = {
 FORBIDDEN_IN_LDPM = ("dolfinx", "mpi4py", "petsc4py", "ufl", "basix", "gmsh")
 
 #: Parts whose modules must import the package's own modules at the top of the file.
-TOP_LEVEL_ONLY = ("hcg_fe2.ldpm", "hcg_fe2.geometry", "hcg_fe2.rve", "hcg_fe2.cg", "hcg_fe2.fe2")
+TOP_LEVEL_ONLY = ("hcg_fe2.ldpm", "hcg_fe2.geometry", "hcg_fe2.io", "hcg_fe2.discrete", "hcg_fe2.rve", "hcg_fe2.cg",
+                  "hcg_fe2.fe2", "hcg_fe2.cli")
 
 
 def _modules() -> dict:
@@ -191,7 +191,7 @@ def test_layer_order():
 def test_package_imports_at_top_of_file(part):
     bad = []
     for name, path in MODULES.items():
-        if not name.startswith(part + ".") or name.endswith(".run"):
+        if not (name == part or name.startswith(part + ".")):
             continue
         for target, line, at_top in _imports(name, path):
             if not at_top and target.split(".")[0] == "hcg_fe2":

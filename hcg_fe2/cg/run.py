@@ -20,8 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
+from hcg_fe2.cg.calibration import (calibrate, CalibrationSetup, characteristic_length_bound, compute_targets,
+                                    DEFAULT_PARAMETERS, History, Targets)
+from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
+from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.io.atomic import atomic_write_text
+from hcg_fe2.io.results import prepare_run_folder, save_figure, versions, write_history_csv, write_json
+from hcg_fe2.ldpm.material import material_from_config
+from hcg_fe2.rve.solver import SolverOptions
 
 log = logging.getLogger(__name__)
 
@@ -40,10 +47,6 @@ SCHEMA = {
 
 def build_setup(cfg: dict):
     """The :class:`~hcg_fe2.cg.calibration.CalibrationSetup` of a configuration (validated)."""
-    from hcg_fe2.cg.calibration import DEFAULT_PARAMETERS, CalibrationSetup, History
-    from hcg_fe2.geometry.mix import mix_from_config
-    from hcg_fe2.ldpm.material import material_from_config
-
     for key in ("fine", "coarse_graining_factor", "rve", "history"):
         if key not in cfg:
             raise InputError(f"missing {key!r} in the calibration configuration")
@@ -97,17 +100,12 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     check_schema(cfg, SCHEMA)
     build_setup(cfg)
     if "solver" in cfg:
-        from hcg_fe2.rve.solver import SolverOptions
-
         SolverOptions.from_dict(dict(cfg["solver"]))
     return cfg
 
 
 def run(cfg: dict, outdir):
     """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`."""
-    from hcg_fe2.cg.calibration import Targets, calibrate, characteristic_length_bound, compute_targets
-    from hcg_fe2.io.results import versions, write_history_csv, write_json
-
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -148,8 +146,6 @@ def run(cfg: dict, outdir):
 
 
 def _write_material_toml(path, setup, result) -> None:
-    from hcg_fe2.io.atomic import atomic_write_text
-
     lines = [f"# CG facet parameters identified by hcg-fe2 cg-calibrate (n = {setup.coarse_graining_factor:g}, "
              f"L = {setup.box_length:g} mm); use with the coarse-grained mix", "[material]"]
     for k, v in result.material.to_dict().items():
@@ -162,8 +158,6 @@ def _plot_fit(path, setup, targets, start, final, title) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from hcg_fe2.io.results import save_figure
 
     k = len(targets.histories)
     fig, axes = plt.subplots(1, k, figsize=(5.2 * k, 4), squeeze=False)
@@ -187,8 +181,6 @@ def _plot_fit(path, setup, targets, start, final, title) -> None:
 
 def cmd_calibrate(args) -> int:
     """Handler of ``hcg-fe2 cg-calibrate CONFIG.toml --outdir DIR [--set key=value ...]``."""
-    from hcg_fe2.io.results import prepare_run_folder
-
     outdir, cfg = prepare_run_folder(args, resolve_config, "cg-calibrate")
     r = run(cfg, outdir)
     print("identified: " + ", ".join(f"{k} = {v:.5g}" for k, v in r.parameters.items()) + "\n"

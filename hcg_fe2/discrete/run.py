@@ -18,10 +18,27 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.discrete.boundary import DofTable, make_node_set, parse_dofs, PointLoad, Prescription
+from hcg_fe2.discrete.contact import plate_attachments
+from hcg_fe2.discrete.explicit import ExplicitSolver, _Snapshot
+from hcg_fe2.discrete.partition import distribute_specimen
+from hcg_fe2.discrete.reinforcement import reinforcement_from_config
 from hcg_fe2.errors import InputError, require_positive, require_range
-from hcg_fe2.io.checkpoint import read_checked_collectively
+from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
+from hcg_fe2.geometry.shapes import make_shape
+from hcg_fe2.geometry.specimen import check_generation_size, generate_specimen, _surface_area
+from hcg_fe2.geometry.workbench import import_workbench, workbench_files
+from hcg_fe2.io.atomic import atomic_open
+from hcg_fe2.io.checkpoint import (checkpoint_file, CHECKPOINT_FOLDER, read_checked_collectively, read_checkpoint,
+                                   write_checkpoint)
+from hcg_fe2.io.hdf5 import load_specimen
+from hcg_fe2.io.results import (plot_history_columns, prepare_run_folder, read_history_csv, versions, write_history_csv,
+                                write_json)
+from hcg_fe2.io.vtk import write_facets_vtu
 from hcg_fe2.ldpm.facet_law import facet_damage
+from hcg_fe2.ldpm.material import material_from_config
 
 log = logging.getLogger(__name__)
 
@@ -83,15 +100,8 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     if "file" in spec and not Path(spec["file"]).is_file():
         raise InputError(f"specimen.file = {spec['file']!r} does not exist")
     if "workbench" in spec:
-        from hcg_fe2.geometry.workbench import workbench_files
-
         workbench_files(spec["workbench"])  # raises on a missing file
     if "generate" in spec:
-        from hcg_fe2.geometry.mix import mix_from_config
-        from hcg_fe2.geometry.shapes import make_shape
-
-        from hcg_fe2.geometry.specimen import _surface_area, check_generation_size
-
         g = spec["generate"]
         mix = mix_from_config(g.get("mix", "benchmark"))
         shape = make_shape(g.get("shape", "prism"), g.get("size"))
@@ -99,8 +109,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
                               hint="generate it with hcg-fe2 generate --force and give specimen.file")
     _material(cfg)  # validates preset and fields
     if "reinforcement" in cfg:
-        from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
-
         table = cfg["reinforcement"]
         bars_from_config({k: v for k, v in table.items() if k not in ("layer", "stirrups")})
         steel_properties(table)
@@ -130,7 +138,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
                                  f"defined: {', '.join(sets)}")
             if not any(k in item for k in DOF_KEYS):
                 raise InputError(f"{kind}[{i}] prescribes no DOF; use some of {', '.join(DOF_KEYS)}")
-            from hcg_fe2.discrete.boundary import parse_dofs
 
             parse_dofs({k: v for k, v in item.items() if k != "set"}, f"{kind}[{i}]")
     out = cfg.setdefault("output", {})
@@ -180,8 +187,6 @@ def _check_node_set(name: str, s) -> None:
 
 
 def _material(cfg):
-    from hcg_fe2.ldpm.material import material_from_config
-
     return material_from_config(cfg["material"])
 
 
@@ -191,24 +196,15 @@ def _load_specimen(cfg, comm):
         return None
     spec = cfg["specimen"]
     if "file" in spec:
-        from hcg_fe2.io.hdf5 import load_specimen
-
         return load_specimen(spec["file"])
     if "workbench" in spec:
-        from hcg_fe2.geometry.workbench import import_workbench
-
         kw = {"density": float(spec["density"])} if "density" in spec else {}
         return import_workbench(spec["workbench"], d0=spec.get("d0"), **kw)
-    from hcg_fe2.geometry.mix import mix_from_config
-    from hcg_fe2.geometry.shapes import make_shape
-    from hcg_fe2.geometry.specimen import generate_specimen
 
     g = spec["generate"]
     shape = make_shape(g.get("shape", "prism"), g.get("size"))
     bars = None
     if cfg.get("reinforcement") and cfg["reinforcement"].get("aggregates_clear_of_bars", True):
-        from hcg_fe2.geometry.reinforcement import bars_from_config
-
         bars = bars_from_config(cfg["reinforcement"], shape.bounds())
     return generate_specimen(mix_from_config(g.get("mix", "benchmark")), shape, int(g.get("seed", 0)),
                              surface_spacing=g.get("surface_spacing"), bars=bars)
@@ -222,10 +218,6 @@ class DiscreteRun:
     """Set up a discrete run from a validated config (collective)."""
 
     def __init__(self, cfg: dict, comm, outdir: Path):
-        from hcg_fe2.discrete.boundary import DofTable, PointLoad, Prescription, make_node_set, parse_dofs
-        from hcg_fe2.discrete.explicit import ExplicitSolver
-        from hcg_fe2.discrete.partition import distribute_specimen
-
         self.cfg, self.comm, self.outdir = cfg, comm, Path(outdir)
         self.material = _material(cfg)
         t0 = time.perf_counter()
@@ -233,7 +225,6 @@ class DiscreteRun:
         self.specimen_info = comm.bcast(
             {"source": specimen.source, "seed": specimen.seed, **specimen.summary()} if comm.rank == 0 else None)
         self.part = distribute_specimen(specimen, comm)
-        from hcg_fe2.discrete.reinforcement import reinforcement_from_config
 
         self.bars = reinforcement_from_config(cfg.get("reinforcement"), specimen, self.part, comm)
         del specimen
@@ -245,8 +236,6 @@ class DiscreteRun:
         dofs = DofTable(self.part, prescriptions, loads)
         self.attachments = [] if self.bars is None else [self.bars]
         if cfg.get("plate"):
-            from hcg_fe2.discrete.contact import plate_attachments
-
             self.attachments += plate_attachments(cfg["plate"])
         solver = cfg["solver"]
         self.solver = ExplicitSolver(
@@ -311,7 +300,6 @@ class DiscreteRun:
     def write_history(self) -> None:
         if self.comm.rank != 0:
             return
-        from hcg_fe2.io.results import write_history_csv
 
         write_history_csv(self.outdir / "history.csv",
                           "hcg_fe2 discrete run history; units: s, mm, rad, N, N·mm; reactions = forces of the "
@@ -319,8 +307,6 @@ class DiscreteRun:
 
     # ------------------------------------------------------------------ checkpoint
     def _checkpoint_dir(self) -> Path:
-        from hcg_fe2.io.checkpoint import CHECKPOINT_FOLDER
-
         return self.outdir / CHECKPOINT_FOLDER
 
     _NODE_ARRAYS = ("u", "theta", "velocity", "f_int", "_previous_external", "_previous_q")
@@ -380,8 +366,6 @@ class DiscreteRun:
 
     def save_checkpoint(self) -> None:
         """Write :meth:`checkpoint_arrays` and the history rows as one atomic file (collective)."""
-        from hcg_fe2.io.checkpoint import write_checkpoint
-
         arrays = self.checkpoint_arrays()
         if self.comm.rank == 0:
             s = self.solver
@@ -392,8 +376,6 @@ class DiscreteRun:
 
     def _read_checked_checkpoint(self):
         """(arrays, manifest) after the consistency checks; InputError naming the file otherwise."""
-        from hcg_fe2.io.checkpoint import checkpoint_file, read_checkpoint
-
         path = checkpoint_file(self.outdir)
         arrays, manifest = read_checkpoint(self.outdir, ("node_u", "facet_stress", "scalars", "sums"),
                                            ("step", "history_rows", "rows"))
@@ -424,8 +406,6 @@ class DiscreteRun:
 
     def restore_arrays(self, z: dict) -> None:
         """Set the solver state from :meth:`checkpoint_arrays` output (this rank's part)."""
-        from hcg_fe2.discrete.explicit import _Snapshot
-
         s, part = self.solver, self.part
         sc = z["scalars"]
         # the stability bound of another partition differs by round-off: continue with the run's step
@@ -482,8 +462,6 @@ class DiscreteRun:
             self._write_steel()
 
     def _write_facets(self) -> None:
-        from hcg_fe2.io.vtk import write_facets_vtu
-
         s, f = self.solver, self.part.facets
         st = s.state
         m = self.material
@@ -523,7 +501,6 @@ class DiscreteRun:
     def plot(self) -> None:
         if self.comm.rank != 0 or not self.rows:
             return
-        from hcg_fe2.io.results import plot_history_columns
 
         plot_history_columns(self.outdir / "load_displacement.png", self.columns, self.rows,
                              self.cfg.get("output", {}).get("plot", {}), self._default_plot_keys(),
@@ -541,7 +518,6 @@ class DiscreteRun:
     def write_run_json(self, wall: float) -> None:
         if self.comm.rank != 0:
             return
-        from hcg_fe2.io.results import versions, write_json
 
         s = self.solver
         info = {"config": self.cfg, "specimen": self.specimen_info, "material": self.material.to_dict(),
@@ -618,8 +594,6 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
 
 def _write_pvd(path: Path, frames) -> None:
     """ParaView collection of (time, relative file) frames, written atomically."""
-    from hcg_fe2.io.atomic import atomic_open
-
     with atomic_open(path, "w") as fh:
         fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
         for t, fn in frames:
@@ -629,16 +603,12 @@ def _write_pvd(path: Path, frames) -> None:
 
 def read_history(path) -> dict:
     """Read ``history.csv`` into {column: array}."""
-    from hcg_fe2.io.results import read_history_csv
-
     return read_history_csv(path)
 
 
 def cmd_run(args) -> int:
     """``hcg-fe2 run``: resolve, run (or restart) and print the summary (collective)."""
     from mpi4py import MPI
-
-    from hcg_fe2.io.results import prepare_run_folder
 
     comm = MPI.COMM_WORLD
     outdir, cfg = prepare_run_folder(args, resolve_config, "run", comm)

@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from hcg_fe2.discrete.run import read_history, resolve_config, run
 
 ROOT = Path(__file__).resolve().parents[2]
 FREQUENCY_REFERENCE = {"ux": 1409.0, "uy": 1409.0, "uz": 1409.0, "rx": 1409.0, "ry": 1409.0, "rz": 3011.0}
@@ -58,8 +59,6 @@ def dominant_frequency(t: np.ndarray, y: np.ndarray, band=STRUCTURAL_BAND) -> fl
 
 def run_case(case: str, outdir: Path, overrides: list[str], comm) -> dict:
     """Run ``demos/configs/<case>.toml`` (with overrides) and compare with the references (rank 0)."""
-    from hcg_fe2.discrete.run import resolve_config, run
-
     config = ROOT / "demos" / "configs" / f"{case}.toml"
     cfg = resolve_config(config, overrides)
     cfg["specimen"] = {k: (str(ROOT / v) if k == "workbench" else v) for k, v in cfg["specimen"].items()}
@@ -94,8 +93,6 @@ def evaluate_case(case: str, outdir: Path, report: dict | None = None) -> dict:
     Without ``report`` the run information is read back from ``outdir/report.json`` (to
     re-evaluate a finished run).
     """
-    from hcg_fe2.discrete.run import read_history
-
     outdir = Path(outdir)
     if report is None:
         report = json.loads((outdir / "report.json").read_text())

@@ -26,9 +26,20 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError
-from hcg_fe2.io.checkpoint import read_checked_collectively
+from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
+from hcg_fe2.fe2.mesh import build_macro_mesh
+from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
+from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
+from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material, RVESpec
+from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.shapes import make_shape
+from hcg_fe2.io.checkpoint import (checkpoint_file, pickled, read_checked_collectively, read_checkpoint, unpickled,
+                                   write_checkpoint)
+from hcg_fe2.io.results import (plot_history_columns, prepare_run_folder, read_history_csv, versions, write_history_csv,
+                                write_json)
+from hcg_fe2.ldpm.material import material_from_config
 
 log = logging.getLogger(__name__)
 
@@ -75,15 +86,10 @@ class FE2Summary:
 # ----------------------------------------------------------------------------------------------
 
 def _facet_material(rve_cfg: dict):
-    from hcg_fe2.ldpm.material import material_from_config
-
     return material_from_config(rve_cfg.get("facet", {}), default_preset="A")
 
 
 def _rve_spec(mcfg: dict):
-    from hcg_fe2.fe2.rve_material import RVESpec
-    from hcg_fe2.geometry.mix import mix_from_config
-
     r = dict(mcfg.get("rve", {}))
     return RVESpec(mix=mix_from_config(r.get("mix", "benchmark")), material=_facet_material(r),
                    box_length=float(r.get("box_length", 50.0)), seed=r.get("seed", 0),
@@ -91,8 +97,6 @@ def _rve_spec(mcfg: dict):
 
 
 def _parse_bc(cfg: dict) -> list:
-    from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet
-
     out = []
     for i, item in enumerate(cfg["bc"]):
         if "surface" not in item:
@@ -136,9 +140,6 @@ def _load_path(cfg: dict) -> list:
 
 def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
     """Load, override and validate an FE² configuration (no heavy work). Returns the dict."""
-    from hcg_fe2.fe2.newton import NewtonOptions, StepOptions
-    from hcg_fe2.geometry.shapes import make_shape
-
     cfg = load_toml(path) if config is None else config
     cfg = apply_overrides(cfg, overrides)
     check_schema(cfg, SCHEMA)
@@ -179,9 +180,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 def build_material_factory(cfg: dict):
     """``(n_points, global_index) -> GaussPointMaterial`` for the [material] table."""
-    from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
-    from hcg_fe2.fe2.rve_material import homogenized_elastic_material
-
     mat = cfg["material"]
     model = mat.get("model", "rve")
     if model == "isotropic_elastic":
@@ -194,7 +192,6 @@ def build_material_factory(cfg: dict):
             return lambda n, gi: LDPMHomogenizedElastic(C, n, gi)
         spec = _rve_spec(mat)
         return lambda n, gi: homogenized_elastic_material(spec, n, gi)
-    from hcg_fe2.fe2.rve_material import make_rve_material
 
     spec = _rve_spec(mat)
     thr = float(mat.get("threshold", 0.8)) if mat.get("adaptive", True) else None
@@ -209,11 +206,6 @@ class FE2Run:
     """Set up an FE² run from a validated config (collective)."""
 
     def __init__(self, cfg: dict, comm, outdir: Path):
-        from hcg_fe2.fe2.mesh import build_macro_mesh
-        from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
-        from hcg_fe2.fe2.problem import MacroProblem
-        from hcg_fe2.geometry.shapes import make_shape
-
         self.cfg, self.comm, self.outdir = cfg, comm, Path(outdir)
         t0 = time.perf_counter()
         m = cfg["mesh"]
@@ -275,8 +267,6 @@ class FE2Run:
 
     def loop(self, max_steps: int | None = None) -> bool:
         """Follow the load path; True when it is complete."""
-        from hcg_fe2.fe2.newton import ConvergenceError
-
         s = self.solver
         while self.segment < len(self.path):
             target = self.path[self.segment]
@@ -301,7 +291,6 @@ class FE2Run:
     def write_history(self) -> None:
         if self.comm.rank != 0:
             return
-        from hcg_fe2.io.results import write_history_csv
 
         write_history_csv(self.outdir / "history.csv",
                           "hcg_fe2 FE² run history; units: mm, N, s; reactions = forces of the supports on the "
@@ -310,7 +299,6 @@ class FE2Run:
     def plot(self) -> None:
         if self.comm.rank != 0 or not self.rows:
             return
-        from hcg_fe2.io.results import plot_history_columns
 
         c = "xyz"[self._load_component()]
         surface = self._load_surface()
@@ -337,7 +325,6 @@ class FE2Run:
         stats = self.statistics()
         if self.comm.rank != 0:
             return stats
-        from hcg_fe2.io.results import versions, write_json
 
         s = self.solver
         info = {"config": self.cfg, "completed": completed, "stopped": getattr(self, "stopped", None),
@@ -398,8 +385,6 @@ class FE2Run:
 
     def save_checkpoint(self) -> None:
         """Committed state in partition-independent form, one atomic file (collective)."""
-        from hcg_fe2.io.checkpoint import pickled, write_checkpoint
-
         p, s = self.problem, self.solver
         n_own = p.V.dofmap.index_map.size_local
         idx = self._node_input_index()[:n_own]
@@ -424,8 +409,6 @@ class FE2Run:
         self.comm.barrier()
 
     def _read_checked_checkpoint(self):
-        from hcg_fe2.io.checkpoint import checkpoint_file, read_checkpoint
-
         path = checkpoint_file(self.outdir)
         arrays, manifest = read_checkpoint(
             self.outdir, ("u", "points"),
@@ -441,9 +424,6 @@ class FE2Run:
 
     def load_checkpoint(self) -> None:
         """Restore the state written by :meth:`save_checkpoint` (any partition; collective)."""
-        from hcg_fe2.fe2.newton import StepRecord
-        from hcg_fe2.io.checkpoint import unpickled
-
         arrays, manifest = read_checked_collectively(self.comm, self._read_checked_checkpoint)
         p, s = self.problem, self.solver
         idx = self._node_input_index()
@@ -515,8 +495,6 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
 
 def read_history(path) -> dict:
     """Read ``history.csv`` into {column: array}."""
-    from hcg_fe2.io.results import read_history_csv
-
     return read_history_csv(path)
 
 
@@ -527,8 +505,6 @@ def read_history(path) -> dict:
 def cmd_fe2(args) -> int:
     """``hcg-fe2 fe2``: resolve the config (or the saved one on --restart), run, print a summary."""
     from mpi4py import MPI
-
-    from hcg_fe2.io.results import prepare_run_folder
 
     comm = MPI.COMM_WORLD
     outdir, cfg = prepare_run_folder(args, resolve_config, "fe2", comm)

@@ -17,6 +17,11 @@ import numpy as np
 
 from hcg_fe2 import __version__
 from hcg_fe2.errors import InputError
+from hcg_fe2.geometry import shapes
+from hcg_fe2.geometry.mix import MixDesign
+from hcg_fe2.geometry.periodic import PeriodicRVE
+from hcg_fe2.geometry.specimen import Specimen
+from hcg_fe2.ldpm.tessellation import CellData, FacetData
 
 FORMAT_NAME = "hcg_fe2-specimen"
 FORMAT_VERSION = 1
@@ -177,9 +182,6 @@ def load_specimen(path):
 
 
 def _load(h5, path: Path):
-    from hcg_fe2.geometry.specimen import Specimen
-    from hcg_fe2.ldpm.tessellation import CellData, FacetData
-
     if h5.attrs.get("format") != FORMAT_NAME:
         raise InputError(f"{str(path)!r} is not an hcg_fe2 specimen file (attribute 'format' missing)")
     r = _Reader(h5, path)
@@ -226,7 +228,6 @@ def _load(h5, path: Path):
                   density=r.attr("density"), mix=mix, seed=None if seed < 0 else seed,
                   target_particle_volume=float(h5.attrs.get("target_particle_volume", np.nan)))
     if periodic:
-        from hcg_fe2.geometry.periodic import PeriodicRVE
         names = {f.name for f in dataclasses.fields(PeriodicRVE)}
         extra = dict(box_length=r.attr("box_length"), tet_shifts=r.read("tets_shift", (tets.shape[0], 4, 3)),
                      facet_shift_a=r.read("facets/shift_a", (n_f, 3)), facet_shift_b=r.read("facets/shift_b", (n_f, 3)))
@@ -239,7 +240,6 @@ def _restore_mix(d):
     if d is None:
         return None
     try:
-        from hcg_fe2.geometry.mix import MixDesign
         return MixDesign.from_dict(d)
     except Exception:  # an older/foreign description: keep the dict
         return d
@@ -248,7 +248,6 @@ def _restore_mix(d):
 def _restore_shape(d):
     if d is None:
         return None
-    from hcg_fe2.geometry import shapes
     classes = {"prism": shapes.Prism, "deep_beam": shapes.DeepBeam, "cylinder": shapes.Cylinder,
                "notched_beam": shapes.NotchedBeam, "dogbone": shapes.DogBone}
     kind = d.get("kind")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hcg_fe2 import __version__
 from hcg_fe2.io.checkpoint import CHECKPOINT_FOLDER, has_checkpoint, json_default, remove_stale_temporaries
 from hcg_fe2.errors import InputError
 from hcg_fe2.io.atomic import atomic_open, atomic_path
@@ -28,9 +29,7 @@ def versions() -> dict:
     import numba
     import scipy
 
-    import hcg_fe2
-
-    out = {"hcg_fe2": hcg_fe2.__version__, "python": platform.python_version(), "numpy": np.__version__,
+    out = {"hcg_fe2": __version__, "python": platform.python_version(), "numpy": np.__version__,
            "scipy": scipy.__version__, "numba": numba.__version__}
     for name in ("dolfinx", "petsc4py", "mpi4py"):
         try:

@@ -21,9 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import ANY, add_run_command, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError, RunError
-from hcg_fe2.io.results import read_history_csv, save_figure, versions, write_history_csv, write_json
+from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.periodic import generate_periodic_rve, min_box_length
+from hcg_fe2.io.results import (prepare_run_folder, read_history_csv, save_figure, versions, write_history_csv,
+                                write_json)
+from hcg_fe2.ldpm.material import material_from_config
+from hcg_fe2.rve import mixed
+from hcg_fe2.rve.mixed import run_path
+from hcg_fe2.rve.operators import RVEOperators
+from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +89,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
         raise InputError("missing rve.box_length (mm)")
     _mix(cfg)
     box = float(rve["box_length"])
-    from hcg_fe2.geometry.periodic import min_box_length
 
     if not box >= min_box_length(_mix(cfg)):
         raise InputError(f"rve.box_length = {rve['box_length']!r} mm must be ≥ 4·da = {min_box_length(_mix(cfg)):g} mm")
@@ -99,27 +106,19 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 
 def _mix(cfg):
-    from hcg_fe2.geometry.mix import mix_from_config
-
     return mix_from_config(cfg["rve"].get("mix", "benchmark"))
 
 
 def _material(cfg):
-    from hcg_fe2.ldpm.material import material_from_config
-
     return material_from_config(cfg["material"])
 
 
 def _options(cfg):
-    from hcg_fe2.rve.solver import SolverOptions
-
     return SolverOptions.from_dict(dict(cfg.get("solver", {})))
 
 
 def build_path(p: dict):
     """The :class:`~hcg_fe2.rve.mixed.LoadPath` of a ``[path]`` table (validated)."""
-    from hcg_fe2.rve import mixed
-
     kind = p.get("type")
     if kind not in _PATH_KEYS:
         raise InputError(f"path.type = {kind!r} is unknown; allowed: {', '.join(_PATH_KEYS)}")
@@ -166,11 +165,6 @@ def elastic_constants(c) -> dict:
 
 def run(cfg: dict, outdir) -> RVERunSummary:
     """Run a validated configuration; writes history.csv, run.json, stress_strain.png."""
-    from hcg_fe2.geometry.periodic import generate_periodic_rve
-    from hcg_fe2.rve.mixed import run_path
-    from hcg_fe2.rve.operators import RVEOperators
-    from hcg_fe2.rve.solver import PeriodicRVESolver
-
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     t_wall = time.perf_counter()
@@ -289,8 +283,6 @@ def plot(path, result, title: str) -> None:
 
 def main_rve(args) -> int:
     """Handler of ``hcg-fe2 rve CONFIG.toml --outdir DIR [--set key=value ...]``."""
-    from hcg_fe2.io.results import prepare_run_folder
-
     outdir, cfg = prepare_run_folder(args, resolve_config, "rve")
     s = run(cfg, outdir)
     print(f"increments: {s.increments}{'' if s.completed else ' (stopped: ' + s.reason + ')'}\n"
