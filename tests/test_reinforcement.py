@@ -213,7 +213,8 @@ def test_rc_tie_cracks_then_yields(specimen_file, tmp_path):
 
 @pytest.mark.mpi
 def test_reinforced_run_partition_independent_and_restarts(specimen_file, tmp_path):
-    """Same history on 2 ranks as on 1 (round-off), and a restart reproduces the run."""
+    """Same history on 2 ranks as on 1 (round-off), and a restart reproduces the run (bitwise on
+    one rank; to round-off on two, where the restarted run may be partitioned differently)."""
     comm = MPI.COMM_WORLD
     out = _shared_dir(tmp_path)
     cfg = tie_config(specimen_file, bar=True, material={"preset": "A"}, strain=2.0e-3, duration=1.2e-3,
@@ -232,5 +233,8 @@ def test_reinforced_run_partition_independent_and_restarts(specimen_file, tmp_pa
         for key in ("top.Fz_N", "steel.max_stress_MPa", "internal_work_Nmm", "tie.max_axial_stress_MPa"):
             scale = max(np.abs(b[key]).max(), 1e-300)
             assert np.allclose(a[key], b[key], rtol=0, atol=1e-9 * scale), key
-            assert np.array_equal(a[key], c[key]), key
+            if comm.size == 1:  # same partition: bitwise
+                assert np.array_equal(a[key], c[key]), key
+            else:  # DOLFINx may partition the restarted run differently: round-off
+                assert np.allclose(a[key], c[key], rtol=0, atol=1e-9 * scale), key
     comm.barrier()
