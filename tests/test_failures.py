@@ -486,3 +486,22 @@ def test_rve_path_whose_increments_all_fail_exits_1(tmp_path, capsys):
     assert rc == 1
     assert_one_error_line(err, "RunError: no increment of the uniaxial_tension path converged")
     assert not out.exists()
+
+
+@needs_mpirun
+def test_a_test_failing_on_one_rank_aborts_the_mpi_test_job(tmp_path):
+    """tests/conftest.py: under mpirun a failure on rank 0 (the other rank waiting in a barrier)
+    ends the job with a non-zero status and the failure report instead of hanging."""
+    case = tmp_path / "test_one_rank_fails.py"
+    case.write_text("from mpi4py import MPI\n\n"
+                    "def test_fails_on_rank0():\n"
+                    "    if MPI.COMM_WORLD.rank == 0:\n"
+                    "        assert False, 'deliberate failure on rank 0'\n"
+                    "    MPI.COMM_WORLD.barrier()\n\n"
+                    "def test_after():\n"
+                    "    MPI.COMM_WORLD.barrier()\n")
+    rc, text, seconds = mpirun2("-m", "mpi4py", "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "tests.conftest",
+                                "--rootdir", tmp_path, str(case), timeout=90)
+    assert rc != 0
+    assert "deliberate failure on rank 0" in text and "aborting the job" in text
+    assert seconds < 60.0
