@@ -85,26 +85,28 @@ def crack_map(folder: Path, png: Path, threshold: float, title: str) -> dict:
 def model_summary(folder: Path, comm_size: int, wall: float) -> dict:
     h = read_history(folder / "history.csv")
     info = json.loads((folder / "run.json").read_text())
+    steps, total = int(info["steps"]), int(round(info["config"]["solver"]["duration"] / info["time_step_s"]))
+    loop_wall = wall - info.get("setup_time_s", 0.0)
+    timing = {"particles": info["specimen"]["particles"], "facets": info["specimen"]["facets"],
+              "time_step_s": info["time_step_s"], "steps": steps, "steps_full_run": total,
+              "finished": steps >= total, "wall_time_s": wall, "ranks": comm_size,
+              "core_hours": wall * comm_size / 3600.0, "steps_per_s": steps / max(loop_wall, 1e-9),
+              "projected_full_run_core_hours": (loop_wall / max(steps, 1) * total + info.get("setup_time_s", 0.0))
+              * comm_size / 3600.0}
+    if "driven_plates.load_N" not in h or len(h["driven_plates.load_N"]) == 0:
+        return timing  # stopped before the first history row (--fs-steps below output.every)
     load = h["driven_plates.load_N"]
     supports = h["support_left.Fz_N"] + h["support_right.Fz_N"]  # plates on the concrete, +z
     k = int(np.argmax(load))
-    steps, total = int(info["steps"]), int(round(info["config"]["solver"]["duration"] / info["time_step_s"]))
-    loop_wall = wall - info.get("setup_time_s", 0.0)
-    projected = loop_wall / max(steps, 1) * total + info.get("setup_time_s", 0.0)
     ratio = h["kinetic_energy_Nmm"] / np.maximum(h["internal_work_Nmm"], 1e-30)
     return {
-        "particles": info["specimen"]["particles"], "facets": info["specimen"]["facets"],
-        "time_step_s": info["time_step_s"], "steps": steps, "steps_full_run": total,
-        "finished": steps >= total, "peak_load_kN": float(load[k]) / 1e3,
+        **timing, "peak_load_kN": float(load[k]) / 1e3,
         "deflection_at_peak_mm": float(-h["midspan.uz_mm"][k]), "final_deflection_mm": float(-h["midspan.uz_mm"][-1]),
         "final_load_kN": float(load[-1]) / 1e3, "final_support_reaction_kN": float(supports[-1]) / 1e3,
         "kinetic_to_internal_max_after_5pct": float(ratio[len(ratio) // 20:].max(initial=0.0)),
         "final_energy_error": float(h["energy_error"][-1]),
         "steel_max_stress_MPa": float(h["steel.max_stress_MPa"].max()),
         "steel_yielded_length_mm": float(h["steel.yielded_length_mm"][-1]),
-        "wall_time_s": wall, "ranks": comm_size, "core_hours": wall * comm_size / 3600.0,
-        "projected_full_run_core_hours": projected * comm_size / 3600.0,
-        "steps_per_s": steps / max(loop_wall, 1e-9),
     }
 
 
@@ -114,7 +116,8 @@ def plot_curves(out: Path, runs: dict, beam: str) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for model, folder in runs.items():
         h = read_history(folder / "history.csv")
-        ax.plot(-h["midspan.uz_mm"], h["driven_plates.load_N"] / 1e3, label=f"{model.upper()}-LDPM")
+        if len(h.get("time_s", [])):
+            ax.plot(-h["midspan.uz_mm"], h["driven_plates.load_N"] / 1e3, label=f"{model.upper()}-LDPM")
     ax.set_xlabel("mid-span deflection (mm)")
     ax.set_ylabel("load (kN)")
     ax.set_title(f"Deep beam {beam}, four-point bending")
