@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
 """Sparse LU backends of the periodic RVE: SuperLU (scipy) and MUMPS (petsc4py, sequential).
 
-LU, not Cholesky: K_ff loses symmetry and definiteness once facets soften. Both backends have
+LU for tangents: K_ff loses symmetry and definiteness once facets soften. The elastic K_ff is
+symmetric positive definite, and MUMPS factorizes it by Cholesky (``spd=True``). Both backends have
 the same interface, ``solve(rhs)`` for (n,) or (n, k) right-hand sides and ``nnz_factors``;
 :func:`make_factorization` picks one. Used by ``hcg_fe2.rve.operators`` (the elastic
 factorization) and ``hcg_fe2.rve.solver`` (Newton and tangent factorizations).
@@ -40,20 +41,23 @@ class SparseLU:
         return self._lu.solve(np.asarray(rhs, dtype=np.float64))
 
 
-def make_factorization(matrix, backend: str = "auto"):
-    """Sparse LU of ``matrix`` with the chosen backend.
+def make_factorization(matrix, backend: str = "auto", spd: bool = False):
+    """Sparse LU (or Cholesky) of ``matrix`` with the chosen backend.
 
     Args:
         matrix: square ``scipy.sparse`` matrix.
         backend: ``"mumps"`` (petsc4py, sequential), ``"superlu"`` (scipy) or ``"auto"``
             (MUMPS if available: 2–3× faster factorizations on RVE matrices, see
             benchmarks/bench_rve.py; else SuperLU).
+        spd: the matrix is symmetric positive definite (the elastic RVE stiffness with its
+            fixed node): MUMPS then computes a Cholesky factorization, half the factor memory
+            and about half the time per solve of LU. SuperLU has no Cholesky and ignores it.
 
     Returns:
         An object with ``solve(rhs)`` for (n,) or (n, k) right-hand sides.
     """
     if backend == "mumps" or (backend == "auto" and have_mumps()):
-        return MumpsLU(matrix)
+        return MumpsLU(matrix, spd=spd)
     return SparseLU(matrix)
 
 
@@ -84,7 +88,7 @@ class MumpsLU:
     for the 6 columns of K_fM on a ~200-particle RVE).
     """
 
-    def __init__(self, matrix):
+    def __init__(self, matrix, spd: bool = False):
         from petsc4py import PETSc  # optional dependency (checked by have_mumps)
 
         if not have_mumps():
@@ -101,11 +105,14 @@ class MumpsLU:
                                                                 indices.astype(PETSc.IntType), data),
                                           comm=PETSc.COMM_SELF)
         self._mat.assemble()
+        if spd:
+            self._mat.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+            self._mat.setOption(PETSc.Mat.Option.SPD, True)
         ksp = PETSc.KSP().create(PETSc.COMM_SELF)
         ksp.setOperators(self._mat)
         ksp.setType("preonly")
         pc = ksp.getPC()
-        pc.setType("lu")
+        pc.setType("cholesky" if spd else "lu")
         pc.setFactorSolverType("mumps")
         ksp.setUp()                         # symbolic + numeric factorization
         self._ksp = ksp

@@ -742,7 +742,7 @@ class RVEOperators:
             zero = np.zeros(self.n_dofs)
             self.kinematics(zero, np.zeros(6), ws)
             self.assemble(np.zeros((nf, 3)), tangent, np.zeros((nf, 3)), ws, True, True)
-            lu = make_factorization(self.csc(ws.k_data), backend)
+            lu = make_factorization(self.csc(ws.k_data), backend, spd=True)
             modes = -lu.solve(ws.k_fm)
             c = (ws.k_mm + ws.k_mf @ modes) / self.volume
             self._elastic[key] = ElasticOperators(factorization=lu, modes=np.ascontiguousarray(modes),
