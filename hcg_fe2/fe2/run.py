@@ -32,8 +32,10 @@ from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LD
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
+from hcg_fe2.fe2.reinforcement import reinforced_factory
 from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material, RVESpec
 from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
 from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.io.checkpoint import (checkpoint_file, pickled, read_checked_collectively, read_checkpoint, unpickled,
                                    write_checkpoint)
@@ -59,6 +61,7 @@ SCHEMA = {
              "easy_iterations": ANY},
     "newton": {"rtol": ANY, "atol": ANY, "stol": ANY, "max_iterations": ANY, "divergence_factor": ANY,
                "rate_floor": ANY},
+    "reinforcement": ANY,  # the table of the discrete runs (docs/reinforcement.md), smeared: docs/fe2.md
     "output": {"fields_every": ANY, "checkpoint_every": ANY, "xdmf": ANY,
                "plot": {"x": ANY, "y": ANY, "x_scale": ANY, "y_scale": ANY, "x_label": ANY, "y_label": ANY}},
 }
@@ -167,6 +170,10 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     thr = mat.get("threshold", 0.8)
     if not isinstance(thr, (int, float)) or not thr > 0:
         raise InputError(f"material.threshold = {thr!r} must be a number > 0 (≤ 1 to activate before the elastic limit)")
+    if "reinforcement" in cfg:
+        if not bars_from_config(cfg["reinforcement"], make_shape(m.get("shape", "prism"), m.get("size")).bounds()):
+            raise InputError("[reinforcement] lists no bar (use bar, layer, stirrups or preset)")
+        steel_properties(cfg["reinforcement"])
     _parse_bc(cfg)
     _load_path(cfg)
     NewtonOptions.from_dict(cfg.get("newton", {}))
@@ -178,8 +185,16 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     return cfg
 
 
-def build_material_factory(cfg: dict):
-    """``(n_points, global_index) -> GaussPointMaterial`` for the [material] table."""
+def build_material_factory(cfg: dict, macro_mesh=None):
+    """``(n_points, global_index) -> GaussPointMaterial`` for the [material] table, wrapped in a
+    :class:`~hcg_fe2.fe2.reinforcement.ReinforcedMaterial` when there is a [reinforcement] table
+    (then ``macro_mesh``, whose owned cells are the points, is required)."""
+    if "reinforcement" in cfg:
+        if macro_mesh is None:
+            raise ValueError("build_material_factory: a [reinforcement] table needs the macro mesh")
+        concrete = build_material_factory({k: v for k, v in cfg.items() if k != "reinforcement"})
+        bounds = make_shape(cfg["mesh"].get("shape", "prism"), cfg["mesh"].get("size")).bounds()
+        return reinforced_factory(cfg["reinforcement"], concrete, macro_mesh, bounds)
     mat = cfg["material"]
     model = mat.get("model", "rve")
     if model == "isotropic_elastic":
@@ -212,7 +227,7 @@ class FE2Run:
         self.shape = make_shape(m.get("shape", "prism"), m.get("size"))
         self.macro_mesh = build_macro_mesh(self.shape, float(m["element_size"]), comm)
         self.bcs = _parse_bc(cfg)
-        self.problem = MacroProblem(self.macro_mesh, build_material_factory(cfg), self.bcs)
+        self.problem = MacroProblem(self.macro_mesh, build_material_factory(cfg, self.macro_mesh), self.bcs)
         self.setup_time = time.perf_counter() - t0
         self.path, self.steps_per_segment = _load_path(cfg)
         self.solver = IncrementalSolver(
@@ -228,6 +243,9 @@ class FE2Run:
             self.columns += [f"{name}.{k}_N" for k in ("Fx", "Fy", "Fz")]
         self.columns += ["newton_iterations", "attempts", "residual_N", "active_fraction", "evaluations",
                          "wall_time_s"]
+        self._steel = getattr(self.problem.material, "steel_history", None)
+        if self._steel is not None:
+            self.columns += list(self._steel())
         self.rows: list = []
         self.segment = 0
         self._xdmf = None
@@ -243,6 +261,8 @@ class FE2Run:
             row += list(disp[name]) + list(react[name])
         row += [rec.iterations, rec.attempts, rec.residuals[-1] if rec.residuals else 0.0, rec.active_fraction,
                 rec.evaluations, self._elapsed0 + time.perf_counter() - self._t_start]
+        if self._steel is not None:
+            row += list(self._steel(self.comm).values())
         self.rows.append(row)
         n_act = ("-" if rec.active_fraction != rec.active_fraction else
                  f"{int(round(rec.active_fraction * self.macro_mesh.n_cells))}/{self.macro_mesh.n_cells}")

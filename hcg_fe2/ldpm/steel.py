@@ -4,7 +4,8 @@
 Owns the steel material record (:class:`SteelMaterial`), the fibre discretisation of a bar
 cross-section (:class:`FibreSection`), the plain-array element set (:class:`BarElements`), the
 per-element state (:class:`SteelState`), and the kernels: internal nodal forces with the
-strain-driven update of the fibres (:func:`bar_forces`), elastic element stiffness, lumped mass,
+strain-driven update of the fibres (:func:`bar_forces`), the 1D return mapping they share
+with the smeared steel of FE² (:func:`j2_return_1d`, :func:`uniaxial_j2`), elastic element stiffness, lumped mass,
 Gershgorin row sums and the stable explicit step of the bar DOFs. Does not own the bond of the
 bars to the concrete, the time integrator or any MPI bookkeeping. Theory: ``docs/reinforcement.md``,
 section "Steel beam element".
@@ -475,6 +476,82 @@ _STATE_FIELDS = ("fibre_stress", "fibre_plastic_strain", "fibre_hardening", "str
 # kernels
 # ----------------------------------------------------------------------------------------------
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def j2_return_1d(emod, hmod, fy, inv_eh, eps, ep_n, alpha_n):
+    """1D J2 return mapping with linear isotropic hardening (docs/reinforcement.md, "Steel law").
+
+    Total-strain update from the committed state: σ* = E(ε − εp_n), φ = |σ*| − (f_y + H α_n);
+    if φ > 0: Δγ = φ/(E + H), σ = σ* − E Δγ sign σ*, εp = εp_n + Δγ sign σ*, α = α_n + Δγ.
+    The consistent tangent is E if Δγ = 0 and E H/(E + H) otherwise. Shared by the fibres of the
+    bar elements and the smeared steel of FE² (:func:`uniaxial_j2_kernel`).
+
+    Args:
+        emod, hmod, fy: E, H, f_y (MPa); inv_eh: 1/(E + H).
+        eps, ep_n, alpha_n: total strain, committed plastic strain and hardening variable.
+
+    Returns:
+        (σ, εp, α, Δγ).
+    """
+    sig = emod * (eps - ep_n)
+    phi = abs(sig) - (fy + hmod * alpha_n)
+    if phi > 0.0:
+        dg = phi * inv_eh
+        sgn = 1.0 if sig > 0.0 else -1.0
+        return sig - emod * dg * sgn, ep_n + dg * sgn, alpha_n + dg, dg
+    return sig, ep_n, alpha_n, 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def uniaxial_j2_kernel(eps, ep_n, alpha_n, emod, hmod, fy, o_sig, o_ep, o_alpha, o_tangent):
+    """Vectorised :func:`j2_return_1d` over m independent 1D points (smeared steel layers).
+
+    Args:
+        eps, ep_n, alpha_n: (m,) total strain, committed plastic strain and hardening variable.
+        emod, hmod, fy: (m,) E, H, f_y, MPa.
+        o_sig, o_ep, o_alpha, o_tangent: (m,) outputs: stress (MPa), trial εp, trial α and the
+            consistent tangent dσ/dε (MPa).
+    """
+    for k in range(eps.shape[0]):
+        e = emod[k]
+        h = hmod[k]
+        sig, ep, al, dg = j2_return_1d(e, h, fy[k], 1.0 / (e + h), eps[k], ep_n[k], alpha_n[k])
+        o_sig[k] = sig
+        o_ep[k] = ep
+        o_alpha[k] = al
+        o_tangent[k] = e * h / (e + h) if dg > 0.0 else e
+
+
+def uniaxial_j2(strain, plastic_strain, hardening, youngs_modulus, hardening_modulus, yield_stress):
+    """1D J2 plasticity with linear isotropic hardening at m points (no state is modified).
+
+    The law of the bar fibres (docs/reinforcement.md, "Steel law: J2 return mapping").
+
+    Args:
+        strain: (m,) total strain.
+        plastic_strain, hardening: (m,) committed εp and α (α ≥ 0).
+        youngs_modulus, hardening_modulus, yield_stress: (m,) or scalars E, H, f_y (MPa).
+
+    Returns:
+        (stress, plastic_strain, hardening, tangent): (m,) arrays; the trial state of the step
+        and the consistent tangent dσ/dε (E elastic, E H/(E + H) plastic).
+    """
+    eps = np.ascontiguousarray(strain, dtype=np.float64).reshape(-1)
+    m = eps.shape[0]
+
+    def col(name, a):
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (m,)))
+        if not np.all(np.isfinite(v)):
+            raise InputError(f"uniaxial_j2: {name} must be finite")
+        return v
+
+    ep, al = col("plastic_strain", plastic_strain), col("hardening", hardening)
+    e, h, fy = col("youngs_modulus", youngs_modulus), col("hardening_modulus", hardening_modulus), \
+        col("yield_stress", yield_stress)
+    out = [np.empty(m) for _ in range(4)]
+    uniaxial_j2_kernel(eps, ep, al, e, h, fy, *out)
+    return tuple(out)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _strains(e, u, theta, node_i, node_j, length, frame):
     """Generalised strains (ε0, κ1, κ2, κ3, γ2, γ3) of element e."""
@@ -545,15 +622,10 @@ def _bar_forces_kernel(u, theta, node_i, node_j, length, frame, fibre_y, fibre_z
             ep = o_ep[e, f]
             al = o_alpha[e, f]
             ef = eps0 - y * k3 + z * k2
-            sig = emod * (ef - ep)
-            phi = abs(sig) - (fy + hmod * al)
-            if phi > 0.0:
-                dg = phi * inv_eh
-                sgn = 1.0 if sig > 0.0 else -1.0
-                sig = sig - emod * dg * sgn
+            sig, ep, al_new, dg = j2_return_1d(emod, hmod, fy, inv_eh, ef, ep, al)
+            if dg > 0.0:
                 wp += a * ell * dg * (fy + hmod * (al + 0.5 * dg))
-                ep = ep + dg * sgn
-                al = al + dg
+            al = al_new
             n_sig[e, f] = sig
             n_ep[e, f] = ep
             n_alpha[e, f] = al
