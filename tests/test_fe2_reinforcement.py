@@ -14,7 +14,6 @@ strain solves the macro problem exactly.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,7 +158,6 @@ def test_total_steel_volume_equals_bar_volume():
                            "cover": 15.0}]}
     mm = build_macro_mesh(Prism(100.0, 80.0, 300.0), 40.0, SELF)
     bars = bars_from_config(table, (np.zeros(3), np.array([100.0, 80.0, 300.0])))
-    # the stirrups are in y–z planes: swap so that they lie across this prism's z axis is not needed
     X = owned_cell_vertices(mm)
     vol = np.abs(np.einsum("ki,ki->k", X[:, 1] - X[:, 0], np.cross(X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]))) / 6
     st = smear_bars(bars, X)
@@ -310,6 +308,34 @@ def test_state_advance_revert_and_checkpoint_bitwise():
         ReinforcedMaterial(IsotropicElastic(3e4, 0.2, 2), SmearedSteel.uniform(2, 1.2, [0, 0, 1]))
 
 
+def test_tangent_is_the_derivative_of_the_stress():
+    """Mandel tangent (1 − ρ) C_c + ρ E_t P⊗P against central differences of the stress, for an
+    oblique layer in the elastic and in the plastic range (H > 0), relative error < 1e-7."""
+    d = np.array([0.3, -0.5, 0.81])
+    st = SmearedSteel.uniform(1, 0.04, d, E_S, 1500.0, FY)
+    dd = np.outer(d, d) / np.dot(d, d)
+    P = np.array([dd[0, 0], dd[1, 1], dd[2, 2], math.sqrt(2) * dd[1, 2], math.sqrt(2) * dd[0, 2],
+                  math.sqrt(2) * dd[0, 1]])
+    worst = {}
+    for label, scale in (("elastic", 0.5), ("plastic", 3.0)):
+        rng = np.random.default_rng(5)
+        e0 = rng.normal(0.0, 1e-4, 6)
+        e0 += (scale * FY / E_S - P @ e0) * P  # sets ε_d = scale·ε_y (|P| = 1)
+        m = ReinforcedMaterial(IsotropicElastic(3e4, 0.2, 1), st)
+        C = m.update(e0[None]).tangent.reshape(6, 6)
+        h = 1e-9
+        fd = np.zeros((6, 6))
+        for j in range(6):
+            ej = np.zeros(6)
+            ej[j] = h
+            fd[:, j] = (m.update((e0 + ej)[None]).stress[0] - m.update((e0 - ej)[None]).stress[0]) / (2 * h)
+        worst[label] = np.abs(fd - C).max() / np.abs(C).max()
+        et = E_S * 1500.0 / (E_S + 1500.0) if label == "plastic" else E_S
+        assert np.allclose(C, 0.96 * IsotropicElastic(3e4, 0.2, 1).C + 0.04 * et * np.outer(P, P), rtol=0, atol=1e-9)
+    print(f"tangent vs central differences: {worst}")
+    assert max(worst.values()) < 1e-7
+
+
 # ---------------------------------------------------------------------------------------- config run
 def _config(outdir_unused=None, steps=6):
     return resolve_config(config={
@@ -343,6 +369,14 @@ def test_config_run_history_fields_and_restart(tmp_path):
         assert np.array_equal(h[k], h2[k]), k
     with pytest.raises(InputError, match="no bar"):
         resolve_config(config=dict(cfg, reinforcement={"steel": {}}))
+    with pytest.raises(InputError, match="reinforcement.concrete_fraction"):
+        resolve_config(config=dict(cfg, reinforcement=dict(cfg["reinforcement"], concrete_fraction="half")))
+    emb = resolve_config(config=dict(cfg, reinforcement=dict(cfg["reinforcement"], concrete_fraction="embedded"),
+                                     load={"steps": 1, "path": [0.005]}, output={"fields_every": 0}))
+    run(emb, tmp_path / "embedded", SELF)
+    he = read_history(tmp_path / "embedded" / "history.csv")
+    ratio = he["top.Fz_N"][0] / (h["top.Fz_N"][0] * 0.005 / (0.6 / 6))  # both elastic at these loads
+    assert 1.0 < ratio < 1.0 + 1e-3  # E_c = 1 MPa: the embedded concrete adds ~ρ·E_c only
 
 
 # ---------------------------------------------------------------------------------------- discrete
@@ -385,7 +419,8 @@ def test_smeared_prism_matches_the_discrete_rc_prism(tmp_path):
     e_c = e_ref * ea_plain_d / ea_plain_unit  # FE² plain prism as stiff as the discrete one
     bar_fe2 = Bar("tie", np.array([tr.TIE["start"], tr.TIE["end"]]), tr.D_BAR, tr.FY)
     verts = owned_cell_vertices(mm)
-    ea_rc_f = rigidity(lambda n, gi: ReinforcedMaterial(IsotropicElastic(e_c, 0.2, n, gi), smear_bars([bar_fe2], verts)))
+    ea_rc_f = rigidity(lambda n, gi: ReinforcedMaterial(IsotropicElastic(e_c, 0.2, n, gi),
+                                                        smear_bars([bar_fe2], verts)))
     e_c_nominal = ea_plain_d / (tr.W * tr.W)
     mix = e_c_nominal * (tr.W ** 2 - tr.A_S) + E_S * tr.A_S
     print(f"discrete: EA plain {ea_plain_d:.6g}, RC {ea_rc_d:.6g} N; FE² RC {ea_rc_f:.6g} N "
@@ -406,8 +441,9 @@ def _column_history(comm):
     for lam in (0.5, -0.1, 0.6):
         s.advance_to(lam, nominal_increment=0.1)
     sigma = p.gather_by_global_cell(p.material.state()["steel_stress"][:, 0])
+    n_min = comm.allreduce(p.n_points, op=MPI.MIN)
     p.destroy()
-    return np.array(rows), sigma
+    return np.array(rows), sigma, n_min
 
 
 @pytest.mark.mpi
@@ -415,6 +451,7 @@ def test_one_and_two_ranks_agree():
     """Same load history (tension through yield, compression, reloading; a lateral shear too)
     on 1 and 2 ranks: reactions and per-cell steel stresses agree to 1e-10."""
     world = _column_history(WORLD)
+    assert world[2] > 0  # every rank holds Gauss points
     err = None
     if WORLD.rank == 0:
         one = _column_history(SELF)

@@ -33,13 +33,15 @@ from hcg_fe2.ldpm.mandel import SQRT2
 from hcg_fe2.ldpm.steel import uniaxial_j2
 
 __all__ = ["PERTURBATION", "segment_tet_lengths", "SmearedSteel", "smear_bars", "ReinforcedMaterial",
-           "owned_cell_vertices", "reinforced_factory", "STEEL_STATE"]
+           "owned_cell_vertices", "reinforced_factory", "check_table", "STEEL_STATE", "CONCRETE_FRACTIONS"]
 
 #: Direction of the symbolic perturbation that assigns a segment lying in a shared face or edge
 #: to exactly one tet (generic: no mesh face of an axis-aligned or regular mesh contains it).
 PERTURBATION = np.array([1.0, math.sqrt(2.0), math.sqrt(3.0)]) / math.sqrt(6.0)
 #: Names of the per-layer state arrays of :class:`ReinforcedMaterial` ((n, K) each).
 STEEL_STATE = ("steel_strain", "steel_stress", "steel_plastic_strain", "steel_hardening")
+#: Concrete fractions of :class:`ReinforcedMaterial` (``[reinforcement] concrete_fraction``).
+CONCRETE_FRACTIONS = ("mixture", "embedded")
 _TOL = 1e-12  # barycentric tolerance (scale free)
 
 
@@ -271,8 +273,9 @@ class ReinforcedMaterial(GaussPointMaterial):
     def __init__(self, concrete: GaussPointMaterial, steel: SmearedSteel, concrete_fraction: str = "mixture"):
         if steel.n_points != concrete.n_points:
             raise InputError(f"smeared steel has {steel.n_points} points, the concrete material {concrete.n_points}")
-        if concrete_fraction not in ("mixture", "embedded"):
-            raise InputError(f"concrete_fraction = {concrete_fraction!r}; allowed: mixture, embedded")
+        if concrete_fraction not in CONCRETE_FRACTIONS:
+            raise InputError(f"reinforcement.concrete_fraction = {concrete_fraction!r}; allowed: "
+                             f"{', '.join(CONCRETE_FRACTIONS)}")
         self.concrete, self.steel = concrete, steel
         self.concrete_fraction_rule = concrete_fraction
         total = steel.total_fraction()
@@ -441,11 +444,32 @@ def owned_cell_vertices(macro_mesh) -> np.ndarray:
     return np.asarray(msh.geometry.x[gd], float)
 
 
+def _split(table: dict) -> tuple[dict, str]:
+    """The layout table of the discrete runs and the FE²-only key ``concrete_fraction``."""
+    layout = {k: v for k, v in table.items() if k != "concrete_fraction"}
+    return layout, table.get("concrete_fraction", "mixture")
+
+
+def check_table(table: dict, bounds) -> None:
+    """Validate an FE² ``[reinforcement]`` table (no mesh needed): bars, steel, concrete fraction.
+
+    The table is that of the discrete runs (``hcg_fe2.geometry.reinforcement``) plus the optional
+    ``concrete_fraction`` (``"mixture"``, default, or ``"embedded"``).
+    """
+    layout, rule = _split(table)
+    if not bars_from_config(layout, bounds):
+        raise InputError("[reinforcement] lists no bar (use bar, layer, stirrups or preset)")
+    steel_properties(layout)
+    if rule not in CONCRETE_FRACTIONS:
+        raise InputError(f"reinforcement.concrete_fraction = {rule!r}; allowed: {', '.join(CONCRETE_FRACTIONS)}")
+
+
 def reinforced_factory(table: dict, concrete_factory, macro_mesh, bounds=None):
     """``(n_points, global_index) -> ReinforcedMaterial`` for an FE² ``[reinforcement]`` table.
 
     Args:
-        table: the ``[reinforcement]`` table (format of the discrete runs, docs/reinforcement.md).
+        table: the ``[reinforcement]`` table (format of the discrete runs, docs/reinforcement.md,
+            plus ``concrete_fraction``, see :func:`check_table`).
         concrete_factory: ``(n, global_index) -> GaussPointMaterial`` of the concrete.
         macro_mesh: :class:`hcg_fe2.fe2.mesh.MacroMesh` (its owned cells are the points).
         bounds: specimen bounding box ``(lo, hi)`` for layers/stirrups (default: the mesh's).
@@ -458,16 +482,16 @@ def reinforced_factory(table: dict, concrete_factory, macro_mesh, bounds=None):
         lo = comm.allreduce(x.min(axis=0) if x.size else np.full(3, np.inf), op=MPI.MIN)
         hi = comm.allreduce(x.max(axis=0) if x.size else np.full(3, -np.inf), op=MPI.MAX)
         bounds = (lo, hi)
-    bars = bars_from_config(table, bounds)
-    if not bars:
-        raise InputError("[reinforcement] lists no bar (use bar, layer, stirrups or preset)")
-    steel = steel_properties(table)
+    check_table(table, bounds)
+    layout, rule = _split(table)
+    bars = bars_from_config(layout, bounds)
+    steel = steel_properties(layout)
     verts = owned_cell_vertices(macro_mesh)
 
     def factory(n, gi):
         layers = smear_bars(bars, verts, steel)
         if layers.n_points != n:
             raise RuntimeError("the macro mesh and the material disagree on the number of points")
-        return ReinforcedMaterial(concrete_factory(n, gi), layers)
+        return ReinforcedMaterial(concrete_factory(n, gi), layers, rule)
 
     return factory

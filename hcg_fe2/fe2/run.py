@@ -6,7 +6,9 @@ reports on rank 0, checkpoints/restart, and the output files of a run folder:
 
 * ``history.csv`` — one row per converged increment: load factor, mean displacement (mm) and
   reaction force (N) of every loaded/supported surface, Newton iterations, attempts, final
-  residual (N), active fraction, Gauss-point evaluations, wall time;
+  residual (N), active fraction, Gauss-point evaluations, wall time; with a ``[reinforcement]``
+  table (smeared steel, ``hcg_fe2.fe2.reinforcement``) also ``steel.max_stress_MPa`` and
+  ``steel.max_plastic_strain``;
 * ``run.json`` — config, mesh, material and RVE statistics (summed over ranks), timers,
   versions;
 * ``fields.xdmf`` — displacement (P1) and cell averages (DG0) of stress, strain and the
@@ -32,10 +34,9 @@ from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LD
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
-from hcg_fe2.fe2.reinforcement import reinforced_factory
+from hcg_fe2.fe2.reinforcement import check_table, reinforced_factory
 from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material, RVESpec
 from hcg_fe2.geometry.mix import mix_from_config
-from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
 from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.io.checkpoint import (checkpoint_file, pickled, read_checked_collectively, read_checkpoint, unpickled,
                                    write_checkpoint)
@@ -171,9 +172,7 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     if not isinstance(thr, (int, float)) or not thr > 0:
         raise InputError(f"material.threshold = {thr!r} must be a number > 0 (≤ 1 to activate before the elastic limit)")
     if "reinforcement" in cfg:
-        if not bars_from_config(cfg["reinforcement"], make_shape(m.get("shape", "prism"), m.get("size")).bounds()):
-            raise InputError("[reinforcement] lists no bar (use bar, layer, stirrups or preset)")
-        steel_properties(cfg["reinforcement"])
+        check_table(cfg["reinforcement"], make_shape(m.get("shape", "prism"), m.get("size")).bounds())
     _parse_bc(cfg)
     _load_path(cfg)
     NewtonOptions.from_dict(cfg.get("newton", {}))
