@@ -79,8 +79,6 @@ def segment_tet_lengths(a, b, tets) -> np.ndarray:
     B = np.column_stack([1.0 - lb.sum(axis=1), lb]) - A
     grad = np.concatenate([-Tinv.sum(axis=1, keepdims=True), Tinv], axis=1)  # (k, 4, 3)
     gdot = grad @ PERTURBATION
-    lo = np.zeros(X.shape[0])
-    hi = np.ones(X.shape[0])
     par = np.abs(B) <= _TOL
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(par, 0.0, -A / np.where(par, 1.0, B))
