@@ -12,5 +12,5 @@ export MPLBACKEND=Agg
 PY=.venv/bin/python
 $PY -m pytest -q tests "$@"
 if ls tests/test_*mpi*.py >/dev/null 2>&1; then
-  mpirun --allow-run-as-root --oversubscribe -n 2 $PY -m mpi4py -m pytest -q --color=no -m mpi tests
+  mpirun --allow-run-as-root --oversubscribe -n 2 -x OPENBLAS_NUM_THREADS=1 -x OMP_NUM_THREADS=1 $PY -m mpi4py -m pytest -q --color=no -m mpi tests
 fi
