@@ -20,7 +20,11 @@ Implements docs/hcg_calibration.md (Lale et al. 2018) on the periodic RVE of ``h
 
 Size rules (docs/hcg_calibration.md, 'Size rules') are checked before any work: the CG RVE has the
 FS RVE's size L, and
-5·n·da ≤ L (elastic/hardening response independent of the placement).
+5·n·da ≤ L (elastic/hardening response independent of the placement). The upper bound L < l_cr
+(critical size of the snap-back) is estimated from an FS tension response that softens
+smoothly (:func:`critical_size_estimate`, crack-band argument) or, as a rough guide only, from the
+facet parameters (:func:`characteristic_length_a_priori`); :func:`coarse_graining_limit` turns
+either into the largest admissible n = l_cr/(5·da).
 
 Units: mm, MPa. Stresses are Mandel components (11, 22, 33, 23, 13, 12).
 """
@@ -32,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hcg_fe2.errors import InputError, require_positive
+from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.geometry.periodic import generate_periodic_rve
 from hcg_fe2.io.atomic import atomic_path
 from hcg_fe2.rve import mixed
@@ -44,7 +48,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["History", "RVEResponse", "Targets", "CalibrationSetup", "CalibrationResult", "rve_response",
            "average_responses", "compute_targets", "calibrate", "check_size_rules", "characteristic_length_bound",
-           "DEFAULT_PARAMETERS"]
+           "CriticalSize", "critical_size_estimate", "characteristic_length_a_priori", "SizeLimit",
+           "coarse_graining_limit", "DEFAULT_PARAMETERS"]
 
 #: Facet parameters identified by default (docs/hcg_calibration.md, 'Loading histories':
 #: reinforced-concrete setting).
@@ -223,6 +228,148 @@ def characteristic_length_bound(response: RVEResponse, box_length: float) -> flo
     return float(e_mod * g_f / (f_t * f_t)) if f_t > 0.0 else 0.0
 
 
+@dataclass
+class CriticalSize:
+    """Estimate of the critical RVE size l_cr from one tension response (docs/hcg_calibration.md,
+    'Critical size from a fine-scale response').
+
+    Attributes:
+        length: l_cr = L0·(1 − E·s) at the steepest softening interval, mm.
+        box_length: L0, the size of the RVE that gave the response, mm.
+        young_modulus: E used, MPa.
+        slope: s = Δε̄11/Δσ̄11 of the steepest softening interval (< 0 while the branch softens
+            without snap-back), 1/MPa.
+        stress: mean σ̄11 of that interval, MPa.
+        peak_stress: peak σ̄11, MPa.
+        intervals: number of softening intervals (Δσ̄11 < 0 after the peak) examined.
+    """
+
+    length: float
+    box_length: float
+    young_modulus: float
+    slope: float
+    stress: float
+    peak_stress: float
+    intervals: int
+
+
+def critical_size_estimate(response: RVEResponse, box_length: float, E: float | None = None) -> CriticalSize:
+    """l_cr from a uniaxial tension response of an RVE of size L0 that softened without snap-back.
+
+    Crack band: past the peak ε̄ = σ̄/E + w(σ̄)/L, so the measured s = dε̄/dσ̄ at L0 gives
+    w'(σ̄) = L0·(s − 1/E), and an RVE of size L drops vertically (dε̄/dσ̄ = 0) where
+    L = −E·w' = L0·(1 − E·s); the smallest such L over the softening branch — where the branch is
+    steepest — is l_cr (docs/hcg_calibration.md, 'Critical size from a fine-scale response').
+    s is the secant slope between consecutive converged increments after the peak, so l_cr is
+    resolved to about the stress drop of one increment (exact for linear softening; for
+    exponential softening the first interval over-estimates l_cr by about Δσ/(2 f_t)).
+
+    Args:
+        response: tension :class:`RVEResponse` (σ̄11, ε̄11 are used).
+        box_length: L0, mm.
+        E: macroscopic Young modulus, MPa (default: the secant σ̄11/ε̄11 of the first increment).
+
+    Raises:
+        InputError: no softening interval after the peak (follow the path further).
+    """
+    l0 = require_positive("box_length (L0)", box_length, "mm")
+    if response.n < 2:
+        raise InputError(f"critical_size_estimate needs a tension response with a softening branch; got {response.n} "
+                         "increment(s)")
+    sig, eps = response.stress[:, 0], response.strain[:, 0]
+    e_mod = float(sig[0] / eps[0]) if E is None else require_positive("E (macroscopic Young modulus)", E, "MPa")
+    j_peak = int(np.argmax(sig))
+    d_sig, d_eps = np.diff(sig[j_peak:]), np.diff(eps[j_peak:])
+    soft = d_sig < 0.0
+    if not np.any(soft):
+        raise InputError(f"critical_size_estimate: the tension response has no softening increment after its peak "
+                         f"(increment {j_peak + 1} of {response.n}); follow the path further past the peak")
+    s = d_eps[soft] / d_sig[soft]
+    lengths = l0 * (1.0 - e_mod * s)
+    k = int(np.argmin(lengths))
+    mid = 0.5 * (sig[j_peak:-1] + sig[j_peak + 1:])[soft]
+    return CriticalSize(float(lengths[k]), l0, e_mod, float(s[k]), float(mid[k]), float(sig[j_peak]),
+                        int(np.count_nonzero(soft)))
+
+
+def characteristic_length_a_priori(material) -> float:
+    """Rough guide only: l_ch = E·G_t/σt² (mm) from the facet parameters, with E the
+    isotropic-lattice Young modulus and G_t, σt the meso-scale (facet) fracture energy and
+    strength; equals ℓt·E/(2·E0). The macroscopic G_F and f_t of an RVE differ from the facet
+    values (crack tortuosity, shear), so this is an order of magnitude, not a bound
+    (docs/hcg_calibration.md, 'Size rules')."""
+    return float(material.macroscopic_young_modulus * material.fracture_energy / material.tensile_strength ** 2)
+
+
+@dataclass
+class SizeLimit:
+    """The size rules 5·n·da ≤ L < l_cr for one mix (docs/hcg_calibration.md, 'Size rules').
+
+    Attributes:
+        critical_size: l_cr used, mm.
+        source: where l_cr comes from (text).
+        rough: l_cr is the a-priori guide l_ch of the facet parameters, not a measurement.
+        max_aggregate_diameter: da of the FS mix, mm.
+        max_factor: largest admissible coarsening factor n = l_cr/(5·da).
+        factor: the n asked about (None: none).
+        min_box_length: 5·n·da for that n, mm (None without n).
+        admissible: some L satisfies 5·n·da ≤ L < l_cr (True without n).
+        message: the refusal (or, for a rough estimate, the warning) text; empty if admissible.
+    """
+
+    critical_size: float
+    source: str
+    rough: bool
+    max_aggregate_diameter: float
+    max_factor: float
+    factor: float | None
+    min_box_length: float | None
+    admissible: bool
+    message: str
+
+    def require(self) -> None:
+        """Raise InputError with :attr:`message` unless admissible."""
+        if not self.admissible:
+            raise InputError(self.message)
+
+
+def coarse_graining_limit(fine_mix, material, factor: float | None = None, *, response: RVEResponse | None = None,
+                          box_length: float | None = None, critical_size: float | None = None) -> SizeLimit:
+    """Largest admissible coarsening factor n = l_cr/(5·da) for a mix and material, and whether
+    ``factor`` is admissible (some L with 5·n·da ≤ L < l_cr exists).
+
+    l_cr comes from, in this order: ``response`` (an FS uniaxial tension response of an RVE of
+    size ``box_length`` that did not snap back, :func:`critical_size_estimate`), ``critical_size``
+    (mm, e.g. a previous estimate), or the a-priori guide l_ch of the facet parameters
+    (:func:`characteristic_length_a_priori`; flagged ``rough``: for exponential softening
+    l_cr ≈ l_ch, but the macroscopic l_ch of LDPM can differ a lot from the facet value).
+    """
+    da = float(fine_mix.max_aggregate_diameter)
+    if response is not None:
+        if box_length is None:
+            raise InputError("coarse_graining_limit: a response needs its box_length (mm)")
+        est = critical_size_estimate(response, box_length)
+        l_cr, rough = est.length, False
+        source = (f"l_cr ≈ {l_cr:.4g} mm from the FS tension response at L0 = {est.box_length:g} mm "
+                  f"(steepest softening at σ̄11 = {est.stress:.3g} MPa)")
+    elif critical_size is not None:
+        l_cr, rough = require_positive("critical_size (l_cr)", critical_size, "mm"), False
+        source = f"l_cr ≈ {l_cr:.4g} mm (given)"
+    else:
+        l_cr, rough = characteristic_length_a_priori(material), True
+        source = (f"l_cr ≈ l_ch = E·G_t/σt² = {l_cr:.4g} mm from the facet parameters (rough a-priori guide, "
+                  "not a measurement)")
+    n_max = l_cr / (5.0 * da)
+    n = None if factor is None else require_range("coarse_graining_factor (n)", factor, 1.0, 20.0)
+    need = None if n is None else 5.0 * n * da
+    ok = n is None or need < l_cr
+    msg = "" if ok else (
+        f"coarse_graining_factor n = {n:g} for mix {fine_mix.name} (da = {da:g} mm) needs L ≥ 5·n·da = {need:g} mm, "
+        f"but {source}: no RVE size satisfies 5·n·da ≤ L < l_cr; the largest admissible n is l_cr/(5·da) = "
+        f"{n_max:.3g}")
+    return SizeLimit(float(l_cr), source, rough, da, float(n_max), n, need, bool(ok), msg)
+
+
 def compute_targets(mix, material, box_length: float, seeds, histories, solver_options=None) -> Targets:
     """FS targets: every history on every FS realization, averaged (docs/hcg_calibration.md,
     'Targets and objective').
@@ -247,9 +394,21 @@ def compute_targets(mix, material, box_length: float, seeds, histories, solver_o
         avg = average_responses(rs)
         log.info("FS target %s: %d/%d increments, peak |σ| %.3f MPa (%.1f s, %d realizations)", h.type, avg.n,
                  h.increments, _peak(avg), avg.wall_time, len(seeds))
+        if h.type == "uniaxial_tension":
+            _log_critical_size(avg, mix, box_length)
         responses.append(avg)
     return Targets(list(histories), responses, [int(s) for s in seeds], material.to_dict(), mix.to_dict(),
                    float(box_length))
+
+
+def _log_critical_size(target: RVEResponse, mix, box_length) -> None:
+    try:
+        est = critical_size_estimate(target, box_length)
+    except InputError as exc:
+        log.info("critical size: not estimated (%s)", exc)
+        return
+    log.info("critical size from the FS tension target: l_cr ≈ %.4g mm (L0 = %g mm), so n ≤ l_cr/(5·da) = %.3g",
+             est.length, box_length, est.length / (5.0 * mix.max_aggregate_diameter))
 
 
 def _peak(r: RVEResponse) -> float:

@@ -25,7 +25,7 @@ from hcg_fe2.discrete.explicit import ExplicitSolver, _Snapshot
 from hcg_fe2.discrete.partition import distribute_specimen
 from hcg_fe2.discrete.reinforcement import reinforcement_from_config
 from hcg_fe2.errors import InputError, require_positive, require_range
-from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.mix import check_material_mix, mix_from_config
 from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
 from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.geometry.specimen import check_generation_size, generate_specimen, _surface_area
@@ -107,6 +107,7 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
         shape = make_shape(g.get("shape", "prism"), g.get("size"))
         check_generation_size(mix, shape.volume(), _surface_area(shape), g.get("surface_spacing"),
                               hint="generate it with hcg-fe2 generate --force and give specimen.file")
+        check_material_mix(cfg["material"], mix)
     _material(cfg)  # validates preset and fields
     if "reinforcement" in cfg:
         table = cfg["reinforcement"]
@@ -222,6 +223,7 @@ class DiscreteRun:
         self.material = _material(cfg)
         t0 = time.perf_counter()
         specimen = _load_specimen(cfg, comm)
+        check_material_mix(cfg["material"], specimen)  # rank 0 (the specimen); a failure aborts the job
         self.specimen_info = comm.bcast(
             {"source": specimen.source, "seed": specimen.seed, **specimen.summary()} if comm.rank == 0 else None)
         self.part = distribute_specimen(specimen, comm)

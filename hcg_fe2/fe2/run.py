@@ -33,7 +33,7 @@ from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
 from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material, RVESpec
-from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.mix import check_material_mix, mix_from_config
 from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.io.checkpoint import (checkpoint_file, pickled, read_checked_collectively, read_checkpoint, unpickled,
                                    write_checkpoint)
@@ -91,6 +91,7 @@ def _facet_material(rve_cfg: dict):
 
 def _rve_spec(mcfg: dict):
     r = dict(mcfg.get("rve", {}))
+    check_material_mix(r.get("facet", {}), mix_from_config(r.get("mix", "benchmark")))
     return RVESpec(mix=mix_from_config(r.get("mix", "benchmark")), material=_facet_material(r),
                    box_length=float(r.get("box_length", 50.0)), seed=r.get("seed", 0),
                    realizations=r.get("realizations", 1), solver=dict(r.get("solver", {})))

@@ -23,6 +23,7 @@ from dataclasses import MISSING, asdict, dataclass, fields, replace
 import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive, require_range
+from hcg_fe2.ldpm.material import find_cg_preset
 
 #: Random sequential addition with the LDPM gap cannot place a larger simulated fraction.
 MAX_SIMULATED_FRACTION = 0.5
@@ -238,6 +239,66 @@ def mix_from_config(value) -> MixDesign:
         base.update(data)
         data = base
     return MixDesign.from_dict(data).coarsened(factor)
+
+
+#: Relative tolerance of :func:`check_material_mix` on the mix fields (d0 of a specimen without a
+#: recorded mix: 1 %, the smallest sampled aggregate lies slightly above d0).
+MIX_MATCH_RTOL = 1e-9
+SPECIMEN_D0_RTOL = 1e-2
+
+
+def check_material_mix(material, mix) -> None:
+    """Refuse a coarse-grained (CG) material preset with a mix other than its coarse-grained mix.
+
+    A CG preset (e.g. ``"C30-CG2.5"``, :func:`hcg_fe2.ldpm.material.cg_presets`) holds facet
+    parameters identified for one CG mix: the base mix with d0 and da multiplied by its
+    coarsening factor n (docs/hcg_calibration.md, 'Coarse-grained material presets'). Any other
+    mix — another n, another base mix — makes the parameters meaningless.
+
+    Args:
+        material: the configuration entry of the material: a preset name, or a table with an
+            optional ``preset`` (fields on top of a CG preset are allowed); anything else
+            (a table without preset, a ``FacetMaterial``, None) is not checked.
+        mix: a ``MixDesign``, or a specimen (anything with a ``mix`` attribute; without a
+            recorded mix its ``min_diameter`` d0 and largest ``diameters`` are compared with
+            the CG d0 and da), or None (not checked: e.g. a specimen on another MPI rank).
+
+    Raises:
+        InputError: one line naming the preset, its n, d0, da, and the mix given.
+    """
+    name = material.get("preset") if isinstance(material, dict) else material
+    preset = find_cg_preset(name) if isinstance(name, str) else None
+    if preset is None or mix is None:
+        return
+    want = MixDesign.from_dict(preset.coarse_mix)
+    head = (f"material preset {preset.name!r} was calibrated for the coarse-grained mix {want.name} (mix "
+            f"{preset.base_mix} coarsened by n = {preset.coarse_graining_factor:g}: d0 = {want.min_aggregate_diameter:g} "
+            f"mm, da = {want.max_aggregate_diameter:g} mm)")
+    use = f'use mix = {{preset = "{preset.base_mix}", coarse_graining_factor = {preset.coarse_graining_factor:g}}}'
+    got = mix.mix if hasattr(mix, "mix") else mix
+    if isinstance(got, MixDesign):
+        n_got = got.max_aggregate_diameter / (want.max_aggregate_diameter / preset.coarse_graining_factor)
+        given = (f"mix {got.name} (d0 = {got.min_aggregate_diameter:g} mm, da = {got.max_aggregate_diameter:g} mm, "
+                 f"n = {n_got:.3g} relative to {preset.base_mix})")
+        differ = [k for k, v in want.to_dict().items() if k != "name" and not _same(v, getattr(got, k))]
+        if differ:
+            detail = ", ".join(f"{k} {getattr(got, k)!r} instead of {getattr(want, k)!r}" for k in differ[:3])
+            raise InputError(f"{head}, but the run uses {given}, which differs in {detail}: {use}")
+        return
+    d = np.asarray(getattr(mix, "diameters", []), dtype=float)
+    d0 = float(getattr(mix, "min_diameter", math.nan))
+    da = float(d.max()) if d.size else math.nan
+    if not (abs(d0 - want.min_aggregate_diameter) <= SPECIMEN_D0_RTOL * want.min_aggregate_diameter
+            and da <= want.max_aggregate_diameter * (1.0 + SPECIMEN_D0_RTOL)):
+        raise InputError(f"{head}, but the specimen has d0 = {d0:g} mm and largest aggregate {da:g} mm "
+                         f"(n = {d0 / (want.min_aggregate_diameter / preset.coarse_graining_factor):.3g} relative "
+                         f"to {preset.base_mix}): generate the specimen with {use}")
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None or isinstance(a, str):
+        return a == b
+    return math.isclose(float(a), float(b), rel_tol=MIX_MATCH_RTOL, abs_tol=0.0)
 
 
 # --- Fuller sampling (docs/ldpm_geometry.md, 'Fuller sampling') ----------------------------------

@@ -41,8 +41,11 @@ E = E0 (2 + 3α)/(4 + α), ν = (1 − α)/(4 + α).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -389,13 +392,163 @@ MATERIAL_PRESETS["benchmark"] = MATERIAL_PRESETS["A"]
 
 def get_material(name: str) -> FacetMaterial:
     """Preset by name (case-insensitive): "A"/"benchmark", "B", "C", "D", "E", "C30", "C35",
-    "C40"; unknown names raise InputError listing the presets."""
+    "C40", or a coarse-grained (CG) preset such as "C30-CG2.5" (:func:`cg_presets`); unknown
+    names raise InputError listing the presets."""
     if isinstance(name, str):
         for key, mat in MATERIAL_PRESETS.items():
             if key.lower() == name.strip().lower():
                 return mat
+        preset = find_cg_preset(name)
+        if preset is not None:
+            return preset.material()
     raise InputError(f"material preset {name!r} is unknown; allowed: "
-                     f"{', '.join(MATERIAL_PRESETS)}")
+                     f"{', '.join(list(MATERIAL_PRESETS) + list(cg_presets()))}")
+
+
+# ----------------------------------------------------------------------------------------------
+# coarse-grained presets (docs/hcg_calibration.md, 'Coarse-grained material presets')
+# ----------------------------------------------------------------------------------------------
+
+#: Environment variable: extra folders (separated by ``os.pathsep``) searched for CG presets
+#: before the shipped ones; a preset found there shadows a shipped one of the same name.
+CG_MATERIALS_ENV = "HCG_FE2_CG_MATERIALS"
+#: Folder of the shipped CG presets: one sub-folder ``NAME/`` per preset holding the report of
+#: the calibration run (``calibration.json``, ``evaluations.csv``, ``fit.png``).
+CG_MATERIALS_DIR = Path(__file__).resolve().parents[1] / "data" / "cg_materials"
+#: The file of a preset folder that defines it (written by ``hcg-fe2 cg-calibrate``).
+CG_PRESET_FILE = "calibration.json"
+
+
+@dataclass(frozen=True)
+class CGPreset:
+    """A coarse-grained facet material identified by an HCG calibration run.
+
+    Attributes:
+        name: preset name (the folder name), e.g. ``"C30-CG2.5"``.
+        base_mix: name of the fine-scale (FS) mix the CG mix was coarsened from, e.g. ``"C30"``.
+        coarse_graining_factor: n.
+        min_aggregate_diameter: d0 of the CG mix (n·d0 of the FS mix), mm.
+        max_aggregate_diameter: da of the CG mix (n·da of the FS mix), mm.
+        coarse_mix: all fields of the CG mix (``MixDesign.to_dict``).
+        box_length: L of the FS and CG RVEs of the calibration, mm.
+        fs_seeds, cg_seeds: seeds of the FS and CG realizations.
+        parameters: identified facet parameters {name: value}.
+        fine_parameters: FS values of the same parameters.
+        optimizer_status, optimizer_message: how the optimizer stopped
+            (``scipy.optimize.least_squares``: 0 = evaluation cap reached, > 0 = converged).
+        path: the preset's ``calibration.json``.
+    """
+
+    name: str
+    base_mix: str
+    coarse_graining_factor: float
+    min_aggregate_diameter: float
+    max_aggregate_diameter: float
+    coarse_mix: dict
+    box_length: float
+    fs_seeds: tuple
+    cg_seeds: tuple
+    parameters: dict
+    fine_parameters: dict
+    optimizer_status: int
+    optimizer_message: str
+    path: Path
+
+    def material(self) -> FacetMaterial:
+        """The CG :class:`FacetMaterial` (``cg_material`` of ``calibration.json``)."""
+        return FacetMaterial.from_dict(_read_json(self.path)["cg_material"])
+
+    @property
+    def converged(self) -> bool:
+        """The optimizer stopped on a tolerance, not on the evaluation cap."""
+        return self.optimizer_status > 0
+
+
+def cg_material_dirs(extra=None) -> list:
+    """Folders searched for CG presets, in order: ``extra`` (a folder or a list of folders),
+    the folders of ``$HCG_FE2_CG_MATERIALS``, the shipped ``hcg_fe2/data/cg_materials``."""
+    out = []
+    if extra is not None:
+        out += [Path(extra)] if isinstance(extra, (str, os.PathLike)) else [Path(p) for p in extra]
+    out += [Path(p) for p in os.environ.get(CG_MATERIALS_ENV, "").split(os.pathsep) if p]
+    out.append(CG_MATERIALS_DIR)
+    return out
+
+
+_CG_CACHE: dict = {}   # calibration.json path → ((mtime_ns, size), CGPreset)
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"CG material preset file {path} cannot be read: {exc}") from None
+
+
+def load_cg_preset(folder) -> CGPreset:
+    """The :class:`CGPreset` of a preset folder (or of a calibration run folder): reads its
+    ``calibration.json`` (cached while the file is unchanged)."""
+    folder = Path(folder)
+    path = folder / CG_PRESET_FILE
+    try:
+        st = path.stat()
+    except OSError:
+        raise InputError(f"CG material preset folder {folder} has no {CG_PRESET_FILE}") from None
+    stamp = (st.st_mtime_ns, st.st_size)
+    hit = _CG_CACHE.get(path)
+    if hit is not None and hit[0] == stamp:
+        return hit[1]
+    data = _read_json(path)
+    try:
+        cfg = data["config"]
+        n = float(cfg["coarse_graining_factor"])
+        mix = dict(data["coarse_mix"])
+        FacetMaterial.from_dict(data["cg_material"])            # validates the material now
+        suffix = f"-CG{n:g}"
+        base = mix["name"][:-len(suffix)] if mix["name"].endswith(suffix) else mix["name"]
+        preset = CGPreset(name=folder.name, base_mix=base, coarse_graining_factor=n,
+                          min_aggregate_diameter=float(mix["min_aggregate_diameter"]),
+                          max_aggregate_diameter=float(mix["max_aggregate_diameter"]), coarse_mix=mix,
+                          box_length=float(cfg["rve"]["box_length"]), fs_seeds=tuple(data["fs_seeds"]),
+                          cg_seeds=tuple(data["cg_seeds"]), parameters=dict(data["parameters"]),
+                          fine_parameters=dict(data["fine_parameters"]),
+                          optimizer_status=int(data["optimizer"]["status"]),
+                          optimizer_message=str(data["optimizer"]["message"]), path=path)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"CG material preset file {path} is not a calibration report of hcg-fe2 "
+                         f"cg-calibrate (missing or bad entry {exc})") from None
+    _CG_CACHE[path] = (stamp, preset)
+    return preset
+
+
+def cg_presets(extra=None) -> dict:
+    """Registry of the CG presets {name: :class:`CGPreset`}, read lazily from
+    :func:`cg_material_dirs` (a name found in an earlier folder shadows later ones). A preset
+    whose name is also a fine-scale preset raises InputError."""
+    out = {}
+    builtin = {k.lower() for k in MATERIAL_PRESETS}
+    for d in cg_material_dirs(extra):
+        if not d.is_dir():
+            continue
+        for sub in sorted(d.iterdir()):
+            if not (sub / CG_PRESET_FILE).is_file() or sub.name.lower() in {k.lower() for k in out}:
+                continue
+            if sub.name.lower() in builtin:
+                raise InputError(f"CG material preset folder {sub} is named like the fine-scale preset "
+                                 f"{sub.name!r}; rename it (e.g. C30-CG2.5)")
+            out[sub.name] = load_cg_preset(sub)
+    return out
+
+
+def find_cg_preset(name, extra=None) -> CGPreset | None:
+    """The CG preset called ``name`` (case-insensitive), or None (also for fine-scale names)."""
+    if not isinstance(name, str) or name.strip().lower() in {k.lower() for k in MATERIAL_PRESETS}:
+        return None
+    for key, preset in cg_presets(extra).items():
+        if key.lower() == name.strip().lower():
+            return preset
+    return None
 
 
 def material_from_config(table, default_preset: str | None = None) -> FacetMaterial:

@@ -23,7 +23,7 @@ import numpy as np
 
 from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
 from hcg_fe2.errors import InputError, RunError
-from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.geometry.mix import check_material_mix, mix_from_config
 from hcg_fe2.geometry.periodic import generate_periodic_rve, min_box_length
 from hcg_fe2.io.results import (prepare_run_folder, read_history_csv, save_figure, versions, write_history_csv,
                                 write_json)
@@ -96,6 +96,7 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"rve.seed = {seed!r} must be an integer >= 0")
     _material(cfg)
+    check_material_mix(cfg["material"], _mix(cfg))
     _options(cfg)
     build_path(cfg["path"])
     out = cfg.setdefault("output", {})
