@@ -91,3 +91,114 @@ def test_runner_rejects_bad_configs():
                                ("fine.mix='C99'", "mix preset")):
         with pytest.raises(InputError, match=message):
             resolve_config(cfg, [override])
+
+
+# ---------------------------------------------------------------------------------------------
+# synthetic two-parameter case: CG targets with known parameters
+# ---------------------------------------------------------------------------------------------
+
+#: A tiny FS mix (benchmark grading with d0 = 7.5 mm: ~70 particles in a 5·da box) and its CG
+#: version n = 1.25 in the 5·n·da = 75 mm box (the same ~70 particles).
+TINY = MIX.__class__.from_dict({**MIX.to_dict(), "name": "tiny", "min_aggregate_diameter": 7.5})
+TINY_N, TINY_L = 1.25, 75.0
+TENSION_12 = History("uniaxial_tension", 4.0e-4, 12, stop_after_peak=0.25)
+#: the "unknown" CG parameters: σt and ℓt away from the FS values (3.44 MPa, 500 mm)
+TRUE = {"tensile_strength": 0.9 * 3.44, "tensile_characteristic_length": 1.3 * 500.0}
+
+
+def test_synthetic_cg_targets_recover_known_parameters():
+    """Targets made by the CG RVE itself with known (σt, ℓt); the calibration started at the FS
+    values must return them to 1e-3 (Φ = 0 exactly there: same CG seed, common random numbers)."""
+    coarse = TINY.coarsened(TINY_N)
+    truth = MATERIAL.replace(**TRUE)
+    targets = compute_targets(coarse, truth, TINY_L, [7], [TENSION_12])
+    setup = CalibrationSetup(TINY, MATERIAL, TINY_N, TINY_L, [TENSION_12], fs_seeds=(7,), cg_seeds=(7,),
+                             parameters=tuple(TRUE), max_evaluations=40)
+    r = calibrate(setup, targets)
+    err = {p: r.parameters[p] / v - 1.0 for p, v in TRUE.items()}
+    print(f"synthetic CG case ({targets.responses[0].n} increments): " + ", ".join(
+        f"{p} {r.parameters[p]:.5g} (true {v:.5g}, rel. error {err[p]:+.1e})" for p, v in TRUE.items())
+        + f"; Φ {r.initial_objective:.3e} → {r.objective:.3e} in {len(r.iterations)} evaluations, {r.wall_time:.0f} s")
+    assert r.optimizer_status > 0                     # converged, not capped
+    for p, v in TRUE.items():
+        assert r.parameters[p] == pytest.approx(v, rel=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# critical size from a response that did not snap back (docs/hcg_calibration.md, 'Size rules')
+# ---------------------------------------------------------------------------------------------
+
+E_SYN, FT_SYN, GF_SYN, L0_SYN = 30000.0, 3.0, 0.09, 100.0      # MPa, MPa, N/mm, mm
+L_CH_SYN = E_SYN * GF_SYN / FT_SYN ** 2                        # 300 mm
+
+
+def _synthetic_tension(opening, d_eps, n_post):
+    """Strain-controlled uniaxial response of a crack band of size L0: linear to f_t, then
+    ε = σ/E + w(σ)/L0 (``opening`` = w(σ), decreasing in σ), sampled every ``d_eps``."""
+    from scipy.optimize import brentq
+
+    from hcg_fe2.cg.calibration import RVEResponse
+
+    eps_peak = FT_SYN / E_SYN
+    n_pre = 6
+    eps = np.concatenate([eps_peak * np.arange(1, n_pre + 1) / n_pre, eps_peak + d_eps * np.arange(1, n_post + 1)])
+    sig = [E_SYN * e if e <= eps_peak * (1 + 1e-12) else
+           brentq(lambda s, e=e: s / E_SYN + opening(s) / L0_SYN - e, 1e-9 * FT_SYN, FT_SYN, xtol=1e-15, rtol=1e-15)
+           for e in eps]
+    strain, stress = np.zeros((eps.size, 6)), np.zeros((eps.size, 6))
+    strain[:, 0], stress[:, 0] = eps, sig
+    return RVEResponse(strain, stress, True)
+
+
+def test_critical_size_of_exponential_and_linear_softening():
+    """Exponential w = (G_F/f_t)·ln(f_t/σ): l_cr = l_ch = E·G_F/f_t² (at the peak); the secant of
+    the first post-peak increment over-estimates it by about Δσ/(2 f_t). Linear w = w_c(1 − σ/f_t):
+    l_cr = 2·l_ch, exact."""
+    from hcg_fe2.cg.calibration import critical_size_estimate
+
+    errors = []
+    for d_eps in (4e-6, 1e-6):
+        r = _synthetic_tension(lambda s: GF_SYN / FT_SYN * np.log(FT_SYN / s), d_eps, 40)
+        est = critical_size_estimate(r, L0_SYN)
+        s1 = r.stress[6, 0]                                   # first post-peak increment
+        x = (FT_SYN - s1) / FT_SYN
+        errors.append(est.length / L_CH_SYN - 1.0)
+        print(f"exponential, Δε = {d_eps:g}: l_cr {est.length:.3f} mm (analytic {L_CH_SYN:g}), rel. error "
+              f"{errors[-1]:.2e}, first drop Δσ/f_t = {x:.2e}")
+        assert est.young_modulus == pytest.approx(E_SYN, rel=1e-12)
+        # the secant of the first interval is the tangent at the log-mean stress: exactly
+        assert est.length == pytest.approx(L_CH_SYN * np.log(FT_SYN / s1) / x, rel=1e-9)
+        assert 0.0 < errors[-1] <= x / 2 + x * x
+    assert errors[1] < 0.3 * errors[0]                         # first order in the increment
+    w_c = 2 * GF_SYN / FT_SYN
+    lin = critical_size_estimate(_synthetic_tension(lambda s: w_c * (1 - s / FT_SYN), 2e-6, 20), L0_SYN, E=E_SYN)
+    assert lin.length == pytest.approx(2 * L_CH_SYN, rel=1e-9) and lin.intervals == 20
+
+
+def test_coarse_graining_limit_refuses_with_numbers():
+    from hcg_fe2.cg.calibration import characteristic_length_a_priori, coarse_graining_limit
+
+    c30 = get_mix("C30")
+    r = _synthetic_tension(lambda s: GF_SYN / FT_SYN * np.log(FT_SYN / s), 1e-6, 40)
+    ok = coarse_graining_limit(c30, MATERIAL, 2.5, response=r, box_length=L0_SYN)
+    assert ok.admissible and not ok.rough and ok.max_factor == pytest.approx(ok.critical_size / 100.0)
+    bad = coarse_graining_limit(c30, MATERIAL, 5.0, response=r, box_length=L0_SYN)
+    assert not bad.admissible and bad.min_box_length == 500.0
+    with pytest.raises(InputError, match=r"n = 5 for mix C30 \(da = 20 mm\) needs L ≥ 5·n·da = 500 mm, but l_cr ≈ "
+                                         r"30\d\.\d mm from the FS tension response at L0 = 100 mm.*largest "
+                                         r"admissible n is l_cr/\(5·da\) = 3\.0"):
+        bad.require()
+    guide = coarse_graining_limit(c30, get_material("C30"))
+    assert guide.rough and guide.critical_size == pytest.approx(300.0 * 2.75 / 8.5)   # ℓt·E/(2·E0)
+    assert guide.critical_size == pytest.approx(characteristic_length_a_priori(get_material("C30")))
+
+
+def test_critical_size_of_the_set_a_target(targets):
+    """A response that softened without snap-back at L0 has l_cr ≥ L0 (s ≤ 0)."""
+    from hcg_fe2.cg.calibration import critical_size_estimate
+
+    est = critical_size_estimate(targets.responses[0], 60.0)
+    print(f"set A, L0 = 60 mm: l_cr ≈ {est.length:.1f} mm at σ̄11 = {est.stress:.2f} MPa "
+          f"(peak {est.peak_stress:.2f}), {est.intervals} softening intervals, a-priori l_ch "
+          f"{MATERIAL.macroscopic_young_modulus * MATERIAL.fracture_energy / MATERIAL.tensile_strength ** 2:.1f} mm")
+    assert est.length >= 60.0 and est.intervals >= 3

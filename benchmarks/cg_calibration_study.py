@@ -1,0 +1,170 @@
+# SPDX-License-Identifier: MIT
+"""HCG calibration study: run a calibration, install it as a coarse-grained (CG) material preset, tabulate the presets.
+
+Subcommands (docs/hcg_calibration.md, 'Coarse-grained material presets'):
+
+``run``      one calibration end to end through the library (``hcg_fe2.cg.run``), with progress on
+             stdout (size rules, FS targets, each evaluation) and the identified parameters next
+             to the FS ones; writes the usual run folder (calibration.json, evaluations.csv,
+             cg_material.toml, targets.h5, fit.png). Defaults = the reinforced-concrete setting
+             of ``demos/configs/cg_calibration_C30_n2.5.toml`` with L = 5·n·da.
+``install``  copy a finished run folder into ``hcg_fe2/data/cg_materials/NAME/`` (refuses a run
+             whose optimizer stopped on the evaluation cap).
+``report``   table of the installed presets: parameters vs the FS ones, critical size, and the
+             trend of each parameter with n per base mix.
+
+Usage::
+
+    .venv/bin/python benchmarks/cg_calibration_study.py run --mix C30 --n 2.5 --outdir results/cg_C30_n2.5
+    .venv/bin/python benchmarks/cg_calibration_study.py install results/cg_C30_n2.5 --name C30-CG2.5
+    .venv/bin/python benchmarks/cg_calibration_study.py report
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from hcg_fe2.cg.calibration import coarse_graining_limit
+from hcg_fe2.cg.presets import install_preset, preset_rows
+from hcg_fe2.cg.run import resolve_config, run
+from hcg_fe2.errors import InputError
+from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.ldpm.material import load_cg_preset, material_from_config
+from hcg_fe2.parallel import install_abort_handler
+
+#: Short labels of the facet parameters in the tables.
+LABELS = {"tensile_strength": "σt", "shear_tensile_strength_ratio": "σs/σt", "tensile_characteristic_length": "ℓt"}
+
+
+def study_config(a) -> dict:
+    """The calibration configuration (``hcg-fe2 cg-calibrate`` schema) of the ``run`` options."""
+    mix = mix_from_config(a.mix)
+    box = a.box_length if a.box_length is not None else 5.0 * a.n * mix.max_aggregate_diameter
+    hist = [{"type": "uniaxial_tension", "max_strain": a.tension_strain, "increments": a.increments,
+             "stop_after_peak": 0.25}]
+    if not a.tension_only:
+        hist.append({"type": "unconfined_compression", "max_strain": a.compression_strain,
+                     "increments": a.increments, "stop_after_peak": 0.7})
+    cfg = {"title": f"HCG calibration, {a.mix}, n = {a.n:g}, L = {box:g} mm",
+           "coarse_graining_factor": float(a.n),
+           "fine": {"mix": a.mix, "material": {"preset": a.material or a.mix}},
+           "rve": {"box_length": float(box), "fs_seeds": list(a.fs_seeds), "cg_seeds": list(a.cg_seeds)},
+           "history": hist, "parameters": {"names": list(a.parameters)},
+           "optimizer": {"max_evaluations": a.max_evaluations}}
+    if a.targets:
+        cfg["output"] = {"targets": a.targets}
+    return cfg
+
+
+def cmd_run(a) -> int:
+    cfg = resolve_config(config=study_config(a))
+    fine_mix = mix_from_config(cfg["fine"]["mix"])
+    material = material_from_config(cfg["fine"]["material"])
+    n, box = cfg["coarse_graining_factor"], cfg["rve"]["box_length"]
+    guide = coarse_graining_limit(fine_mix, material, n)
+    print(f"{cfg['title']}: FS mix {fine_mix.name} (d0 = {fine_mix.min_aggregate_diameter:g}, da = "
+          f"{fine_mix.max_aggregate_diameter:g} mm), CG d0 = {n * fine_mix.min_aggregate_diameter:g}, "
+          f"da = {n * fine_mix.max_aggregate_diameter:g} mm")
+    print(f"size rule 5·n·da = {5 * n * fine_mix.max_aggregate_diameter:g} mm ≤ L = {box:g} mm; {guide.source}: "
+          f"n ≤ {guide.max_factor:.3g} (rough guide only; the FS tension target decides)", flush=True)
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s", "%H:%M:%S"))
+    logger = logging.getLogger("hcg_fe2.cg")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    outdir = Path(a.outdir or f"results/cg_{fine_mix.name}_n{n:g}_L{box:g}")
+    r = run(cfg, outdir)
+    print(f"\n{'parameter':<32} {'FS':>10} {'CG':>10} {'CG/FS':>7}")
+    for p, v in r.parameters.items():
+        fs = float(getattr(material, p))
+        print(f"{p:<32} {fs:>10.5g} {v:>10.5g} {v / fs:>7.3f}")
+    status = "converged" if r.optimizer_status > 0 else "NOT converged (evaluation cap)"
+    print(f"Φ {r.initial_objective:.4e} → {r.objective:.4e} in {len(r.iterations)} evaluations, {status}: "
+          f"{r.optimizer_message}; {r.wall_time:.0f} s\nrun folder: {outdir}")
+    if a.install:
+        print(f"installed as {install_preset(outdir, a.install, overwrite=a.overwrite)}")
+    return 0
+
+
+def cmd_install(a) -> int:
+    name = a.name or load_cg_preset(a.run_folder).coarse_mix["name"]
+    out = install_preset(a.run_folder, name, a.dest, overwrite=a.overwrite)
+    p = load_cg_preset(out)
+    print(f"installed CG preset {name!r} ({p.base_mix}, n = {p.coarse_graining_factor:g}, L = {p.box_length:g} mm) "
+          f"in {out}")
+    return 0
+
+
+def cmd_report(a) -> int:
+    rows = preset_rows(a.dir)
+    if not rows:
+        print("no CG preset installed (hcg_fe2/data/cg_materials/ is empty)")
+        return 0
+    params = sorted({p for r in rows for p in r.parameters}, key=lambda p: list(LABELS).index(p) if p in LABELS else 99)
+    head = (f"{'preset':<14} {'mix':<6} {'n':>4} {'L':>6} {'d0/da CG':>11} "
+            + " ".join(f"{LABELS.get(p, p) + ' CG (FS)':>20}" for p in params)
+            + f" {'Φ end/start':>12} {'evals':>5} {'l_cr':>7} {'n_max':>6}")
+    print(head)
+    for r in rows:
+        cells = []
+        for p in params:
+            cells.append(f"{r.parameters[p]:.4g} ({r.fine_parameters[p]:.4g})" if p in r.parameters else "—")
+        l_cr = f"{r.critical_size:7.0f}" if r.critical_size is not None else f"{'—':>7}"
+        n_max = f"{r.max_factor:6.2f}" if r.max_factor is not None else f"{'—':>6}"
+        ratio = r.objective / r.initial_objective if r.initial_objective else float("nan")
+        print(f"{r.name:<14} {r.base_mix:<6} {r.coarse_graining_factor:>4g} {r.box_length:>6g} "
+              f"{r.min_aggregate_diameter:>5g}/{r.max_aggregate_diameter:<5g} "
+              + " ".join(f"{c:>20}" for c in cells)
+              + f" {ratio:>12.3g} {r.evaluations:>5d} {l_cr} {n_max}" + ("" if r.converged else "  NOT CONVERGED"))
+    print("\ntrend with n (CG/FS ratio per base mix):")
+    for mix in sorted({r.base_mix for r in rows}):
+        sub = [r for r in rows if r.base_mix == mix]
+        for p in params:
+            pts = ", ".join(f"n = {r.coarse_graining_factor:g}: {r.ratios[p]:.3f}" for r in sub if p in r.ratios)
+            print(f"  {mix:<6} {LABELS.get(p, p):<6} {pts}")
+    return 0
+
+
+def main(argv=None) -> int:
+    install_abort_handler()
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run one calibration end to end (progress on stdout)")
+    r.add_argument("--mix", default="C30", help="FS mix preset (default C30)")
+    r.add_argument("--n", type=float, required=True, help="coarse-graining factor n")
+    r.add_argument("--material", help="FS material preset (default: the mix name)")
+    r.add_argument("--box-length", type=float, help="RVE size L, mm (default 5·n·da)")
+    r.add_argument("--fs-seeds", type=int, nargs="+", default=[1, 2])
+    r.add_argument("--cg-seeds", type=int, nargs="+", default=[11, 12, 13])
+    r.add_argument("--increments", type=int, default=30, help="increments per history (default 30)")
+    r.add_argument("--tension-strain", type=float, default=4.5e-4)
+    r.add_argument("--compression-strain", type=float, default=4.5e-3)
+    r.add_argument("--tension-only", action="store_true", help="calibrate on uniaxial tension alone")
+    r.add_argument("--parameters", nargs="+", default=list(LABELS), help="facet parameters identified")
+    r.add_argument("--max-evaluations", type=int, default=400)
+    r.add_argument("--targets", help="FS targets HDF5 (read if it exists, else written)")
+    r.add_argument("--outdir", help="run folder (default results/cg_MIX_nN_LL)")
+    r.add_argument("--install", metavar="NAME", help="install the finished run as preset NAME")
+    r.add_argument("--overwrite", action="store_true", help="replace an installed preset of that name")
+    r.set_defaults(func=cmd_run)
+    i = sub.add_parser("install", help="install a finished calibration run folder as a CG preset")
+    i.add_argument("run_folder", type=Path)
+    i.add_argument("--name", help="preset name (default: the CG mix name, e.g. C30-CG2.5)")
+    i.add_argument("--dest", type=Path, help="preset root folder (default hcg_fe2/data/cg_materials)")
+    i.add_argument("--overwrite", action="store_true")
+    i.set_defaults(func=cmd_install)
+    p = sub.add_parser("report", help="table of the installed CG presets and the trend with n")
+    p.add_argument("--dir", type=Path, help="also read presets from this folder")
+    p.set_defaults(func=cmd_report)
+    a = ap.parse_args(argv)
+    try:
+        return a.func(a)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
