@@ -3,9 +3,11 @@
 
 Owns the parameter set of the current LDPM facet law (docs/facet_law.md, 'Parameters and state'), its
 validation, the derived macroscopic constants ('Elastic behaviour', 'Fracture (tension and shear)') and the named parameter sets A–E of
-docs/facet_law.md, 'Parameter presets', incl. the C30/C35/C40 mixes of Lale et al. 2018. Does not
-own the law itself
-(``hcg_fe2.ldpm.facet_law``).
+docs/facet_law.md, 'Parameter presets', incl. the C30/C35/C40 mixes of Lale et al. 2018, and the
+registry of coarse-grained (CG) presets read lazily from calibration reports
+(``hcg_fe2/data/cg_materials/NAME/calibration.json``, docs/hcg_calibration.md, 'Coarse-grained
+material presets'; plain JSON reading, nothing above ldpm is imported). Does not own the law
+itself (``hcg_fe2.ldpm.facet_law``).
 
 Legend (literature symbol → field name; units mm, N, MPa, s, tonne):
 
@@ -532,7 +534,8 @@ def cg_presets(extra=None) -> dict:
         if not d.is_dir():
             continue
         for sub in sorted(d.iterdir()):
-            if not (sub / CG_PRESET_FILE).is_file() or sub.name.lower() in {k.lower() for k in out}:
+            if (sub.name.startswith(".") or not (sub / CG_PRESET_FILE).is_file()
+                    or sub.name.lower() in {k.lower() for k in out}):
                 continue
             if sub.name.lower() in builtin:
                 raise InputError(f"CG material preset folder {sub} is named like the fine-scale preset "
