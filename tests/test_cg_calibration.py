@@ -106,14 +106,17 @@ TENSION_12 = History("uniaxial_tension", 4.0e-4, 12, stop_after_peak=0.25)
 TRUE = {"tensile_strength": 0.9 * 3.44, "tensile_characteristic_length": 1.3 * 500.0}
 
 
+@pytest.mark.slow
 def test_synthetic_cg_targets_recover_known_parameters():
     """Targets made by the CG RVE itself with known (σt, ℓt); the calibration started at the FS
-    values must return them to 1e-3 (Φ = 0 exactly there: same CG seed, common random numbers)."""
+    values must return them to 1e-3 (Φ = 0 exactly there: same CG seed, common random numbers).
+    The optimizer stops once a step changes the parameters by < 1e-4 (relative); with the
+    default 1e-6 it takes ~8 more evaluations to reach ~1e-8 (measured: 33 evaluations)."""
     coarse = TINY.coarsened(TINY_N)
     truth = MATERIAL.replace(**TRUE)
     targets = compute_targets(coarse, truth, TINY_L, [7], [TENSION_12])
     setup = CalibrationSetup(TINY, MATERIAL, TINY_N, TINY_L, [TENSION_12], fs_seeds=(7,), cg_seeds=(7,),
-                             parameters=tuple(TRUE), max_evaluations=40)
+                             parameters=tuple(TRUE), max_evaluations=40, parameter_tolerance=1e-4)
     r = calibrate(setup, targets)
     err = {p: r.parameters[p] / v - 1.0 for p, v in TRUE.items()}
     print(f"synthetic CG case ({targets.responses[0].n} increments): " + ", ".join(

@@ -136,12 +136,13 @@ def test_check_material_mix_names_preset_and_mix(preset_dir):
     check_material_mix({"normal_modulus": 1.0}, get_mix("C30"))
     with pytest.raises(InputError, match=r"^material preset 'C30-CG2.5' was calibrated for the coarse-grained mix "
                        r"C30-CG2.5 \(mix C30 coarsened by n = 2.5: d0 = 25 mm, da = 50 mm\), but the run uses mix "
-                       r"C30-CG5 \(d0 = 50 mm, da = 100 mm, n = 5 relative to C30\)"):
+                       r"C30-CG5 \(d0 = 50 mm, da = 100 mm: n = 5 relative to C30\): use mix = \{preset = \"C30\", "
+                       r"coarse_graining_factor = 2.5\}$"):
         check_material_mix("C30-CG2.5", mix_from_config({"preset": "C30", "coarse_graining_factor": 5.0}))
-    with pytest.raises(InputError, match=r"mix C30 \(d0 = 10 mm, da = 20 mm, n = 1 .*coarse_graining_factor = 2.5"):
+    with pytest.raises(InputError, match=r"mix C30 \(d0 = 10 mm, da = 20 mm: n = 1 .*coarse_graining_factor = 2.5"):
         check_material_mix({"preset": "C30-CG2.5"}, get_mix("C30"))
     # C40 coarsened by 5 has the same d0, da (25, 50 mm) but another mix design
-    with pytest.raises(InputError, match="differs in cement_content"):
+    with pytest.raises(InputError, match=r"mix C40-CG5 with the same d0, da but another mix design \(cement_content"):
         check_material_mix("C30-CG2.5", mix_from_config({"preset": "C40", "coarse_graining_factor": 5.0}))
     # a specimen without a recorded mix (Workbench import): d0 and the largest aggregate
     ok = types.SimpleNamespace(mix=None, min_diameter=25.05, diameters=np.array([0.0, 25.1, 48.0]))

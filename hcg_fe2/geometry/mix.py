@@ -277,14 +277,17 @@ def check_material_mix(material, mix) -> None:
     use = f'use mix = {{preset = "{preset.base_mix}", coarse_graining_factor = {preset.coarse_graining_factor:g}}}'
     got = mix.mix if hasattr(mix, "mix") else mix
     if isinstance(got, MixDesign):
-        n_got = got.max_aggregate_diameter / (want.max_aggregate_diameter / preset.coarse_graining_factor)
-        given = (f"mix {got.name} (d0 = {got.min_aggregate_diameter:g} mm, da = {got.max_aggregate_diameter:g} mm, "
-                 f"n = {n_got:.3g} relative to {preset.base_mix})")
         differ = [k for k, v in want.to_dict().items() if k != "name" and not _same(v, getattr(got, k))]
-        if differ:
-            detail = ", ".join(f"{k} {getattr(got, k)!r} instead of {getattr(want, k)!r}" for k in differ[:3])
-            raise InputError(f"{head}, but the run uses {given}, which differs in {detail}: {use}")
-        return
+        if not differ:
+            return
+        if "min_aggregate_diameter" in differ or "max_aggregate_diameter" in differ:
+            n_got = got.max_aggregate_diameter / (want.max_aggregate_diameter / preset.coarse_graining_factor)
+            given = (f"mix {got.name} (d0 = {got.min_aggregate_diameter:g} mm, da = {got.max_aggregate_diameter:g} mm: "
+                     f"n = {n_got:.3g} relative to {preset.base_mix})")
+        else:
+            given = (f"mix {got.name} with the same d0, da but another mix design ("
+                     + ", ".join(f"{k} {getattr(got, k)!r} instead of {getattr(want, k)!r}" for k in differ[:3]) + ")")
+        raise InputError(f"{head}, but the run uses {given}: {use}")
     d = np.asarray(getattr(mix, "diameters", []), dtype=float)
     d0 = float(getattr(mix, "min_diameter", math.nan))
     da = float(d.max()) if d.size else math.nan
