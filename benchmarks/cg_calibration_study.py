@@ -103,7 +103,7 @@ def cmd_report(a) -> int:
         print("no CG preset installed (hcg_fe2/data/cg_materials/ is empty)")
         return 0
     params = sorted({p for r in rows for p in r.parameters}, key=lambda p: list(LABELS).index(p) if p in LABELS else 99)
-    head = (f"{'preset':<14} {'mix':<6} {'n':>4} {'L':>6} {'d0/da CG':>11} "
+    head = (f"{'preset':<16} {'mix':<9} {'n':>4} {'L':>6} {'d0/da CG':>11} "
             + " ".join(f"{LABELS.get(p, p) + ' CG (FS)':>20}" for p in params)
             + f" {'Φ end/start':>12} {'evals':>5} {'l_cr':>7} {'n_max':>6}")
     print(head)
@@ -114,7 +114,7 @@ def cmd_report(a) -> int:
         l_cr = f"{r.critical_size:7.0f}" if r.critical_size is not None else f"{'—':>7}"
         n_max = f"{r.max_factor:6.2f}" if r.max_factor is not None else f"{'—':>6}"
         ratio = r.objective / r.initial_objective if r.initial_objective else float("nan")
-        print(f"{r.name:<14} {r.base_mix:<6} {r.coarse_graining_factor:>4g} {r.box_length:>6g} "
+        print(f"{r.name:<16} {r.base_mix:<9} {r.coarse_graining_factor:>4g} {r.box_length:>6g} "
               f"{r.min_aggregate_diameter:>5g}/{r.max_aggregate_diameter:<5g} "
               + " ".join(f"{c:>20}" for c in cells)
               + f" {ratio:>12.3g} {r.evaluations:>5d} {l_cr} {n_max}" + ("" if r.converged else "  NOT CONVERGED"))
@@ -123,7 +123,7 @@ def cmd_report(a) -> int:
         sub = [r for r in rows if r.base_mix == mix]
         for p in params:
             pts = ", ".join(f"n = {r.coarse_graining_factor:g}: {r.ratios[p]:.3f}" for r in sub if p in r.ratios)
-            print(f"  {mix:<6} {LABELS.get(p, p):<6} {pts}")
+            print(f"  {mix:<9} {LABELS.get(p, p):<6} {pts}")
     return 0
 
 

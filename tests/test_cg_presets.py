@@ -208,7 +208,7 @@ def test_study_install_and_report(tmp_path, capsys, monkeypatch):
     assert study.main(["report"]) == 0
     text = capsys.readouterr().out
     assert "C30-CG5" in text and "2.2 (2.5)" in text
-    assert "C30    σt     n = 2.5: 0.880, n = 5: 0.440" in text
+    assert "C30       σt     n = 2.5: 0.880, n = 5: 0.440" in text
     cfg = study.study_config(argparse.Namespace(
         mix="C30", n=2.5, material=None, box_length=None, fs_seeds=[1, 2], cg_seeds=[11, 12, 13], increments=30,
         tension_strain=4.5e-4, compression_strain=4.5e-3, tension_only=False, parameters=list(study.LABELS),
