@@ -30,7 +30,7 @@ from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.geometry.specimen import check_generation_size, generate_specimen
 from hcg_fe2.geometry.workbench import import_workbench
 from hcg_fe2.io.hdf5 import load_specimen, save_specimen
-from hcg_fe2.io.results import check_output_folder
+from hcg_fe2.io.lifecycle import check_output_folder
 from hcg_fe2.io.vtk import write_cells_vtu, write_facets_vtu, write_particles_vtu
 from hcg_fe2.log import setup_logging
 from hcg_fe2.rve import run as rve_run

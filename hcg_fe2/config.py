@@ -3,7 +3,8 @@
 
 Owns the generic mechanics of configuration files shared by ``hcg-fe2 run``, ``rve`` and
 ``fe2``: a schema is a nested dict of allowed keys (``None`` = any value, a dict = a table with
-its own keys, ``[dict]`` = an array of tables). Unknown keys are refused with the list of allowed
+its own keys, ``[dict]`` = an array of tables, :class:`Gone` = a removed key, refused with
+the name of its replacement). Unknown keys are refused with the list of allowed
 ones, before any work. Does not own what the entries mean (each runner does).
 """
 from __future__ import annotations
@@ -17,6 +18,17 @@ from pathlib import Path
 from hcg_fe2.errors import InputError
 
 ANY = None
+
+
+class Gone:
+    """Schema entry of a key that no longer exists: check_schema refuses it with ``message``
+    (one line naming the key that replaces it)."""
+
+    def __init__(self, message: str):
+        self.message = message
+
+    def __repr__(self) -> str:
+        return f"Gone({self.message!r})"
 
 
 def load_toml(path) -> dict:
@@ -71,6 +83,8 @@ def check_schema(config, schema, where: str = "") -> None:
     """Refuse unknown keys (recursively), naming the key, its place and the allowed keys."""
     if schema is ANY:
         return
+    if isinstance(schema, Gone):
+        raise InputError(schema.message)
     if isinstance(schema, list):
         if not isinstance(config, list):
             raise InputError(f"{where or 'configuration'} must be an array of tables ([[{where}]])")
@@ -81,7 +95,7 @@ def check_schema(config, schema, where: str = "") -> None:
         raise InputError(f"{where or 'configuration'} must be a table")
     for key, value in config.items():
         if key not in schema:
-            allowed = ", ".join(sorted(schema))
+            allowed = ", ".join(sorted(k for k, v in schema.items() if not isinstance(v, Gone)))
             raise InputError(f"unknown key {key!r} in {where or 'the configuration'}; allowed: {allowed}")
         check_schema(value, schema[key], f"{where}.{key}" if where else key)
 

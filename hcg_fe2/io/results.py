@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: MIT
-"""Run-folder outputs shared by ``hcg-fe2 run``, ``rve`` and ``fe2``.
+"""File formats of run folders: history CSV, JSON, PNG (the lifecycle around them is
+``hcg_fe2.io.lifecycle``).
 
 History CSV files (a ``#`` comment line with units, a header row, one row per record), the
 ``run.json`` writer with the package versions, and atomic PNG plots. Every file is written
@@ -16,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from hcg_fe2 import __version__
-from hcg_fe2.io.checkpoint import CHECKPOINT_FOLDER, has_checkpoint, json_default, remove_stale_temporaries
+from hcg_fe2.io.checkpoint import json_default
 from hcg_fe2.errors import InputError
 from hcg_fe2.io.atomic import atomic_open, atomic_path
 
-__all__ = ["versions", "json_default", "write_json", "write_history_csv", "read_history_csv", "prepare_run_folder",
-           "check_output_folder", "config_changes", "save_figure", "plot_history_columns"]
+__all__ = ["versions", "json_default", "write_json", "write_history_csv", "read_history_csv", "save_figure",
+           "plot_history_columns"]
 
 
 def versions() -> dict:
@@ -127,113 +128,3 @@ def plot_history_columns(path, columns, rows, spec: dict, default_keys, title: s
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)
-
-
-#: Entries a restart may change without ``--force``: they do not change the physics.
-RESTART_ALLOWED_CHANGES = ("title", "output", "solver.duration")
-
-
-def _flatten(value, prefix: str = "") -> dict:
-    """{dotted key: leaf value} of nested dicts/lists (list items by index)."""
-    if isinstance(value, dict):
-        items = value.items()
-    elif isinstance(value, list) and any(isinstance(v, (dict, list)) for v in value):
-        items = ((str(i), v) for i, v in enumerate(value))
-    else:
-        return {prefix: value}
-    out = {}
-    for k, v in items:
-        out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
-    return out
-
-
-def config_changes(old: dict, new: dict, allowed=RESTART_ALLOWED_CHANGES) -> list:
-    """Dotted keys whose values differ between two resolved configurations, except ``allowed``
-    (a key is allowed if it equals an entry or lies below it)."""
-    a, b = _flatten(json.loads(json.dumps(old, default=json_default))), \
-        _flatten(json.loads(json.dumps(new, default=json_default)))
-    changed = sorted(k for k in set(a) | set(b) if a.get(k, "<unset>") != b.get(k, "<unset>"))
-    return [k for k in changed if not any(k == p or k.startswith(p + ".") for p in allowed)]
-
-
-def check_output_folder(outdir, option: str = "--outdir") -> Path:
-    """Refuse an output folder that is a file, lies below a file or cannot be written (InputError).
-
-    Creates nothing: the nearest existing ancestor must be a writable folder.
-    """
-    import os
-
-    outdir = Path(outdir)
-    if outdir.exists() and not outdir.is_dir():
-        raise InputError(f"{option} {str(outdir)!r} is a file, not a folder")
-    probe = outdir.absolute()
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise InputError(f"{option} {str(outdir)!r}: {probe} is a file, not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise InputError(f"{option} {str(outdir)!r}: {probe} is not writable")
-    return outdir
-
-
-def prepare_run_folder(args, resolve_config, command: str, comm=None):
-    """Configuration and output folder of a ``hcg-fe2 COMMAND`` call with ``--restart`` support.
-
-    A new run resolves ``args.config`` with the ``--set`` overrides and saves the result as
-    ``DIR/config.resolved.json`` (rank 0, atomically); ``--restart DIR`` re-uses that file (or
-    ``args.config`` if given), requires ``DIR/checkpoint/checkpoint.npz``, removes temporary files
-    left by a killed write, and refuses overrides that change the physics — anything but
-    :data:`RESTART_ALLOWED_CHANGES` — unless ``args.force``. Everything is checked before any
-    work starts.
-
-    Args:
-        args: parsed arguments with ``config``, ``outdir``, ``set`` and (optionally) ``restart``, ``force``.
-        resolve_config: ``(path=None, overrides=None, config=None) -> dict`` of the command.
-        command: the subcommand name, for the messages.
-        comm: MPI communicator (rank 0 writes), or None for a serial command.
-
-    Returns:
-        (outdir Path, resolved configuration dict).
-    """
-
-    restart = getattr(args, "restart", None)
-    if restart:
-        outdir = Path(restart)
-        if not outdir.is_dir():
-            raise InputError(f"--restart {restart!r} is not a folder")
-        saved = outdir / "config.resolved.json"
-        if not saved.is_file():
-            raise InputError(f"--restart {restart!r}: {saved} not found (not a folder written by hcg-fe2 {command})")
-        try:
-            previous = json.loads(saved.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise InputError(f"--restart {restart!r}: {saved} is unreadable: {err}") from None
-        if args.config is None:
-            cfg = resolve_config(config=previous, overrides=args.set)
-        else:
-            cfg = resolve_config(args.config, args.set)
-        if not has_checkpoint(outdir):
-            raise InputError(f"--restart {restart!r}: no checkpoint in {outdir / CHECKPOINT_FOLDER} "
-                             "(set output.checkpoint_every)")
-        changed = config_changes(previous, cfg)
-        if changed and not getattr(args, "force", False):
-            shown = ", ".join(changed[:6]) + (", ..." if len(changed) > 6 else "")
-            raise InputError(f"--restart {restart!r}: the configuration differs from the run's in {shown}; a restart "
-                             f"may change only {', '.join(RESTART_ALLOWED_CHANGES)} (pass --force to continue anyway)")
-        if comm is None or comm.rank == 0:
-            remove_stale_temporaries(outdir)
-            remove_stale_temporaries(outdir / CHECKPOINT_FOLDER)
-        if comm is not None:
-            comm.barrier()
-        return outdir, cfg
-    if args.config is None or args.outdir is None:
-        raise InputError(f"hcg-fe2 {command} needs CONFIG.toml and --outdir DIR"
-                         + (" (or --restart DIR)" if hasattr(args, "restart") else ""))
-    outdir = check_output_folder(args.outdir)
-    cfg = resolve_config(args.config, args.set)
-    if comm is None or comm.rank == 0:
-        outdir.mkdir(parents=True, exist_ok=True)
-        write_json(outdir / "config.resolved.json", cfg)
-    if comm is not None:
-        comm.barrier()
-    return outdir, cfg
