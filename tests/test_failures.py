@@ -110,14 +110,14 @@ needs_mpirun = pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
 RANK1_FAILS = """
 import sys, time
 from mpi4py import MPI
-import hcg_fe2.discrete.run as dr
-original = dr.DiscreteRun.save_checkpoint
-def failing(self):
+from hcg_fe2.io.lifecycle import RunLifecycle
+original = RunLifecycle.save_checkpoint
+def failing(self, stepper):
     if MPI.COMM_WORLD.rank == 1:   # the output folder became unwritable, seen by rank 1 only
         open(sys.argv[1], "w").write(repr(time.time()))
         raise PermissionError(13, "Permission denied", str(self.outdir / "checkpoint"))
-    return original(self)          # rank 0 waits in the gather of the checkpoint
-dr.DiscreteRun.save_checkpoint = failing
+    return original(self, stepper)  # rank 0 waits in the gather of the checkpoint
+RunLifecycle.save_checkpoint = failing
 from hcg_fe2.cli import main
 sys.exit(main(sys.argv[2:]))
 """
@@ -459,12 +459,12 @@ def test_outdir_that_is_a_file_or_not_writable(tmp_path, tiny, capsys):
 
 
 def test_failure_mid_run_removes_only_a_folder_the_run_created(tmp_path, tiny, capsys, monkeypatch):
-    import hcg_fe2.discrete.run as dr
+    from hcg_fe2.io.lifecycle import RunLifecycle
 
-    def unwritable(self):
+    def unwritable(self, stepper):
         raise PermissionError(13, "Permission denied", str(self.outdir / "checkpoint"))
 
-    monkeypatch.setattr(dr.DiscreteRun, "save_checkpoint", unwritable)
+    monkeypatch.setattr(RunLifecycle, "save_checkpoint", unwritable)
     out = tmp_path / "new"
     rc, _, err = cli(capsys, "run", tiny, "--outdir", out)
     assert rc == 1

@@ -99,7 +99,7 @@ def test_restart_refuses_inconsistent_checkpoints(tmp_path):
         _run(tmp_path / "a", restart=True, x0=5.0)
     arrays, manifest = read_checkpoint(tmp_path / "a")
     write_checkpoint(tmp_path / "a", arrays, {**manifest, "kind": "fe2"})
-    with pytest.raises(InputError, match="written by hcg-fe2 fe2, not hcg-fe2 toy"):
+    with pytest.raises(InputError, match="of a 'fe2' run, not of hcg-fe2 toy"):
         _run(tmp_path / "a", restart=True)
     write_checkpoint(tmp_path / "a", arrays, {**manifest, "history_rows": 2})
     with pytest.raises(InputError, match="4 history rows, the manifest says 2"):

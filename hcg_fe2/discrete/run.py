@@ -9,7 +9,6 @@ rank 0 (or collectively for XDMF) and atomically where they are replaced.
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY, check_schema
 from hcg_fe2.discrete.boundary import DofTable, make_node_set, parse_dofs, PointLoad, Prescription
 from hcg_fe2.discrete.contact import plate_attachments
 from hcg_fe2.discrete.explicit import ExplicitSolver, _Snapshot
@@ -31,11 +30,10 @@ from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.geometry.specimen import check_generation_size, generate_specimen, _surface_area
 from hcg_fe2.geometry.workbench import import_workbench, workbench_files
 from hcg_fe2.io.atomic import atomic_open
-from hcg_fe2.io.checkpoint import (checkpoint_file, CHECKPOINT_FOLDER, read_checked_collectively, read_checkpoint,
-                                   write_checkpoint)
 from hcg_fe2.io.hdf5 import load_specimen
-from hcg_fe2.io.results import (plot_history_columns, prepare_run_folder, read_history_csv, versions, write_history_csv,
-                                write_json)
+from hcg_fe2.io.lifecycle import (check_max_steps, History, prepare_run_folder, Progress, resolve_config as _resolve,
+                                  RunLifecycle)
+from hcg_fe2.io.results import plot_history_columns, read_history_csv
 from hcg_fe2.io.vtk import write_facets_vtu
 from hcg_fe2.ldpm.facet_law import facet_damage
 from hcg_fe2.ldpm.material import material_from_config
@@ -82,9 +80,11 @@ class RunSummary:
 
 def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
     """Load, override and validate a run configuration (no heavy work). Returns the dict."""
-    cfg = load_toml(path) if config is None else config
-    cfg = apply_overrides(cfg, overrides)
-    check_schema(cfg, SCHEMA)
+    return _resolve(path, overrides, config, schema=SCHEMA, validate=_validate)
+
+
+def _validate(cfg: dict) -> None:
+    """Values of a schema-checked run configuration (InputError naming the entry); fills defaults."""
     if cfg.get("plate") and "bc" not in cfg:
         cfg["bc"] = []  # plates alone may support and load the specimen
     for key in ("specimen", "material", "solver", "sets", "bc"):
@@ -144,7 +144,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     for key in ("every", "fields_every", "checkpoint_every", "progress_every"):
         if key in out and not (isinstance(out[key], int) and out[key] >= 0):
             raise InputError(f"output.{key} = {out[key]!r} must be an integer number of steps >= 0")
-    return cfg
 
 
 def _number(name: str, value, shape=()) -> np.ndarray:
@@ -215,7 +214,14 @@ def _load_specimen(cfg, comm):
 # ----------------------------------------------------------------------------------------------
 
 class DiscreteRun:
-    """Set up a discrete run from a validated config (collective)."""
+    """Set up a discrete run from a validated config (collective).
+
+    The stepper of :class:`~hcg_fe2.io.lifecycle.RunLifecycle`: ``advance()`` is one explicit
+    time step; ``checkpoint_state`` / ``check_checkpoint`` / ``restore_checkpoint`` carry the
+    solver state in specimen (partition-independent) ordering.
+    """
+
+    checkpoint_arrays_required = ("node_u", "facet_stress", "scalars", "sums")
 
     def __init__(self, cfg: dict, comm, outdir: Path):
         self.cfg, self.comm, self.outdir = cfg, comm, Path(outdir)
@@ -262,7 +268,14 @@ class DiscreteRun:
             self.columns.append("driven_plates.load_N")
         self.columns += ["external_work_Nmm", "internal_work_Nmm", "kinetic_energy_Nmm", "damping_work_Nmm",
                          "dissipated_energy_Nmm", "energy_error"]
-        self.rows: list = []
+        self.history = History(self.columns, "hcg_fe2 discrete run history; units: s, mm, rad, N, N·mm; reactions = "
+                               "forces of the supports on the specimen, set displacements = mean over the set")
+        self.lifecycle: RunLifecycle | None = None
+
+    @property
+    def rows(self) -> list:
+        """The history rows recorded so far."""
+        return self.history.rows
 
     def _check_time_step(self, solver: dict) -> None:
         """Refuse a given Δt above the stability bound and a Δt that is not shorter than the run
@@ -294,21 +307,41 @@ class DiscreteRun:
                            for a in self.driven_plates))
         e = s.energies()
         row += [e.external_work, e.internal_work, e.kinetic, e.damping_work, e.dissipated, e.balance_error]
-        self.rows.append(row)
-        return row
+        return self.history.append(row)
 
-    def write_history(self) -> None:
-        if self.comm.rank != 0:
-            return
+    # ------------------------------------------------------------------ the step
+    @property
+    def steps_done(self) -> int:
+        return self.solver.step_count
 
-        write_history_csv(self.outdir / "history.csv",
-                          "hcg_fe2 discrete run history; units: s, mm, rad, N, N·mm; reactions = forces of the "
-                          "supports on the specimen, set displacements = mean over the set", self.columns, self.rows)
+    def started(self, restart: bool) -> None:
+        """Open the fields file once the state is set (a refused restart writes nothing)."""
+        self.open_fields()
+
+    def finished(self) -> bool:
+        return self.solver.step_count >= self.n_steps
+
+    def advance(self) -> None:
+        """One explicit step: history row every ``output.every`` steps, fields, lifecycle bookkeeping."""
+        s = self.solver
+        s.step()
+        k = s.step_count
+        text = None
+        if k % self.every == 0 or k == self.n_steps:
+            row = self.record()
+            text = lambda: self._progress_text(row)  # noqa: E731
+        if self.fields_every and k % self.fields_every == 0:
+            self.write_fields()
+        self.lifecycle.step_done(k, text=text)
+
+    def _progress_text(self, row) -> str:
+        if "driven_plates.load_N" in self.columns:
+            label, load = "plate load", row[self.columns.index("driven_plates.load_N")]
+        else:
+            label, load = f"{next(iter(self.sets))}.Fz", row[1 + 6 + 2] if len(row) > 9 else float("nan")
+        return f"t = {row[0]:.4e} s  {label} = {load:.4g} N  energy error {row[-1]:.2e}"
 
     # ------------------------------------------------------------------ checkpoint
-    def _checkpoint_dir(self) -> Path:
-        return self.outdir / CHECKPOINT_FOLDER
-
     _NODE_ARRAYS = ("u", "theta", "velocity", "f_int", "_previous_external", "_previous_q")
     _STATE_FIELDS = ("strain", "stress", "max_normal_strain", "max_shear_strain", "internal_work",
                      "dissipated_energy", "crack_opening")
@@ -364,21 +397,12 @@ class DiscreteRun:
             out.update(arrays)
         return out
 
-    def save_checkpoint(self) -> None:
-        """Write :meth:`checkpoint_arrays` and the history rows as one atomic file (collective)."""
-        arrays = self.checkpoint_arrays()
-        if self.comm.rank == 0:
-            s = self.solver
-            write_checkpoint(self.outdir, arrays, {"kind": "discrete", "step": s.step_count, "time": s.time,
-                                                   "ranks": self.comm.size, "history_rows": len(self.rows),
-                                                   "rows": self.rows})
-        self.comm.barrier()
+    def checkpoint_state(self):
+        """(:meth:`checkpoint_arrays`, manifest entries) for the lifecycle's checkpoint (collective)."""
+        return self.checkpoint_arrays(), {"time": self.solver.time}
 
-    def _read_checked_checkpoint(self):
-        """(arrays, manifest) after the consistency checks; InputError naming the file otherwise."""
-        path = checkpoint_file(self.outdir)
-        arrays, manifest = read_checkpoint(self.outdir, ("node_u", "facet_stress", "scalars", "sums"),
-                                           ("step", "history_rows", "rows"))
+    def check_checkpoint(self, arrays, manifest, path) -> None:
+        """The discrete checks of a checkpoint (the lifecycle checked the file and the rows)."""
         part, s = self.part, self.solver
         if arrays["node_u"].shape[0] != part.n_nodes_global or arrays["facet_stress"].shape[0] != 12 * part.n_tets_global:
             raise InputError(f"checkpoint {path} does not match this specimen (node/facet counts differ)")
@@ -390,19 +414,12 @@ class DiscreteRun:
             raise InputError(f"checkpoint {path}: history rows go beyond the state time {sc[0]} s")
         if abs(float(sc[2]) - s.dt) > 1e-9 * s.dt:
             raise InputError(f"checkpoint time step {sc[2]} s differs from this run's {s.dt} s; keep the same config")
-        return arrays, manifest
 
-    def load_checkpoint(self) -> None:
-        """Restore the state written by :meth:`save_checkpoint` (any partition; collective).
-
-        Rank 0 checks the file first and every rank gets the same verdict, so a bad checkpoint
-        is one clean InputError on all ranks.
-        """
-        arrays, manifest = read_checked_collectively(self.comm, self._read_checked_checkpoint)
+    def restore_checkpoint(self, arrays, manifest) -> None:
+        """Restore the state of a checked checkpoint (any partition; every rank)."""
         self.restore_arrays(arrays)
         for c in self.checkpoint_components:
             c.restore_arrays(arrays)
-        self.rows = [list(r) for r in manifest["rows"]]
 
     def restore_arrays(self, z: dict) -> None:
         """Set the solver state from :meth:`checkpoint_arrays` output (this rank's part)."""
@@ -515,18 +532,14 @@ class DiscreteRun:
         name = next(iter(self.sets))
         return "time_s", f"{name}.ux_mm"
 
-    def write_run_json(self, wall: float) -> None:
-        if self.comm.rank != 0:
-            return
-
+    def run_info(self) -> dict:
+        """The discrete entries of run.json (the lifecycle adds config, status, seeds, wall time, versions)."""
         s = self.solver
-        info = {"config": self.cfg, "specimen": self.specimen_info, "material": self.material.to_dict(),
+        return {"specimen": self.specimen_info, "material": self.material.to_dict(),
                 "ranks": self.comm.size, "time_step_s": s.dt, "stable_time_step_s": s.stable.dt_critical,
                 "stable_step_governing_node": s.stable.node, "steps": s.step_count, "time_s": s.time,
-                "wall_time_s": wall, "setup_time_s": self.setup_time,
-                "final_energy_error": self.rows[-1][-1] if self.rows else None,
-                "versions": versions()}
-        write_json(self.outdir / "run.json", info)
+                "setup_time_s": self.setup_time,
+                "final_energy_error": self.rows[-1][-1] if self.rows else None}
 
 
 def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | None = None) -> RunSummary:
@@ -542,53 +555,25 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD if comm is None else comm
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0):
-        raise InputError(f"--max-steps = {max_steps!r} must be an integer >= 0")
-    outdir = Path(outdir)
-    if comm.rank == 0:
-        outdir.mkdir(parents=True, exist_ok=True)
-    comm.barrier()
-    t_wall = time.perf_counter()
-    r = DiscreteRun(cfg, comm, outdir)
+    check_max_steps(max_steps)
+    lc = RunLifecycle("run", cfg, outdir, comm, checkpoint_every=int(cfg.get("output", {}).get("checkpoint_every", 0)),
+                      checkpoint_at_end=False, kind="discrete")
+    r = DiscreteRun(cfg, comm, lc.outdir)
     s = r.solver
-    if restart:
-        r.load_checkpoint()
-        log.info("restarted from step %d (t = %.6e s)", s.step_count, s.time)
+    r.lifecycle, lc.history = lc, r.history
+    lc.progress = Progress(r.n_steps, r.progress_every, "step", root=comm.rank == 0)
     log.info("%d ranks, %d facets, Δt = %.4e s (stable bound %.4e s), %d steps", comm.size,
              comm.allreduce(r.part.facets.n_facets), s.dt, s.stable.dt_critical, r.n_steps)
-    r.open_fields()
-    last = r.n_steps if max_steps is None else min(r.n_steps, int(max_steps))
-    t_loop = time.perf_counter()
-    start_step = s.step_count
-    while s.step_count < last:
-        s.step()
-        k = s.step_count
-        if k % r.every == 0 or k == r.n_steps:
-            row = r.record()
-            if r.progress_every and (k % r.progress_every == 0 or k == r.n_steps):
-                rate = (k - start_step) / max(time.perf_counter() - t_loop, 1e-9)
-                eta = (r.n_steps - k) / max(rate, 1e-9)
-                if "driven_plates.load_N" in r.columns:
-                    label, load = "plate load", row[r.columns.index("driven_plates.load_N")]
-                else:
-                    label, load = f"{next(iter(r.sets))}.Fz", row[1 + 6 + 2] if len(row) > 9 else float("nan")
-                log.info("step %d/%d  t = %.4e s  %s = %.4g N  energy error %.2e  %.0f steps/s  ETA %.0f s",
-                         k, r.n_steps, row[0], label, load, row[-1], rate, eta)
-        if r.fields_every and k % r.fields_every == 0:
-            r.write_fields()
-        if r.checkpoint_every and k % r.checkpoint_every == 0:
-            r.write_history()
-            r.save_checkpoint()
-    r.write_history()
+    outcome = lc.run(r, restart=restart, max_steps=max_steps)
     if r.fields_every and s.step_count % r.fields_every != 0:
         r.write_fields()
     r.close_fields()
-    wall = time.perf_counter() - t_wall
-    r.write_run_json(wall)
+    wall = lc.wall_time
+    lc.write_run_json(r.run_info(), outcome=outcome, seeds={"specimen": r.specimen_info.get("seed")}, wall_time=wall)
     if s.step_count >= r.n_steps:
         r.plot()
     err = r.rows[-1][-1] if r.rows else 0.0
-    return RunSummary(outdir=outdir, steps=s.step_count, time=s.time, time_step=s.dt, wall_time=wall,
+    return RunSummary(outdir=lc.outdir, steps=s.step_count, time=s.time, time_step=s.dt, wall_time=wall,
                       energy_error=err, history_rows=len(r.rows))
 
 

@@ -42,7 +42,7 @@ from hcg_fe2.io.results import read_history_csv, versions, write_history_csv, wr
 log = logging.getLogger(__name__)
 
 __all__ = ["resolve_config", "prepare_run_folder", "check_output_folder", "config_changes",
-           "RESTART_ALLOWED_CHANGES", "Progress", "History", "RunLifecycle", "RunOutcome"]
+           "RESTART_ALLOWED_CHANGES", "Progress", "History", "RunLifecycle", "RunOutcome", "check_max_steps"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -279,6 +279,12 @@ class History:
 # the lifecycle of one run
 # ----------------------------------------------------------------------------------------------
 
+def check_max_steps(max_steps) -> None:
+    """Refuse a ``--max-steps`` that is not None or an integer >= 0 (before any work)."""
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0):
+        raise InputError(f"--max-steps = {max_steps!r} must be an integer >= 0")
+
+
 @dataclass
 class RunOutcome:
     """How a run ended.
@@ -303,21 +309,27 @@ class RunLifecycle:
     """History, run.json, progress and checkpoints of one run in ``outdir``.
 
     Args:
-        command: subcommand name (``run``, ``rve``, ``fe2``, ``cg-calibrate``): in run.json and
-            as the checkpoint ``kind``.
+        command: subcommand name (``run``, ``rve``, ``fe2``, ``cg-calibrate``), in run.json.
         cfg: the resolved configuration.
         outdir: run folder (created by rank 0).
         comm: MPI communicator, or None for a serial command.
         history: the run's :class:`History`.
         checkpoint_every: steps between checkpoints (0: none).
+        checkpoint_at_end: with ``checkpoint_every``, also checkpoint the last state when
+            :meth:`run` ends (FE²: a run stopped by a failed increment can be continued with
+            other settings); without it the last periodic checkpoint stands, as after a kill.
         progress: a :class:`Progress` or None.
+        kind: the checkpoint's ``kind`` (default: ``command``); a restart refuses another kind.
     """
 
     def __init__(self, command: str, cfg: dict, outdir, comm=None, *, history: History | None = None,
-                 checkpoint_every: int = 0, progress: Progress | None = None):
+                 checkpoint_every: int = 0, checkpoint_at_end: bool = True, progress: Progress | None = None,
+                 kind: str | None = None):
         self.command, self.cfg, self.outdir, self.comm = command, cfg, Path(outdir), comm
         self.history = history
         self.checkpoint_every = int(checkpoint_every)
+        self.checkpoint_at_end = bool(checkpoint_at_end)
+        self.kind = kind or command
         self.progress = progress
         self.t_start = time.perf_counter()
         if self.root:
@@ -382,7 +394,7 @@ class RunLifecycle:
         arrays, manifest = stepper.checkpoint_state()
         if self.root:
             write_checkpoint(self.outdir, arrays,
-                             {**manifest, "kind": self.command, "step": int(stepper.steps_done),
+                             {**manifest, "kind": self.kind, "step": int(stepper.steps_done),
                               "ranks": 1 if self.comm is None else self.comm.size,
                               "history_rows": len(self.history), "rows": self.history.rows})
         self.barrier()
@@ -392,9 +404,9 @@ class RunLifecycle:
         arrays, manifest = read_checkpoint(self.outdir, tuple(getattr(stepper, "checkpoint_arrays_required", ())),
                                            ("step", "history_rows", "rows")
                                            + tuple(getattr(stepper, "checkpoint_keys_required", ())))
-        kind = manifest.get("kind", self.command)
-        if kind != self.command:
-            raise InputError(f"checkpoint {path} was written by hcg-fe2 {kind}, not hcg-fe2 {self.command}")
+        kind = manifest.get("kind", self.kind)
+        if kind != self.kind:
+            raise InputError(f"checkpoint {path} is of a {kind!r} run, not of hcg-fe2 {self.command} ({self.kind!r})")
         if len(manifest["rows"]) and self.history is not None and \
                 any(len(r) != len(self.history.columns) for r in manifest["rows"]):
             raise InputError(f"checkpoint {path}: history rows of another width than this run's "
@@ -426,19 +438,23 @@ class RunLifecycle:
         The stepper supplies ``history`` (a :class:`History`), ``steps_done`` (int), ``finished()``
         (bool), ``advance()`` (one step/increment; returns None, or a reason string when the run
         cannot go on), and for checkpoints ``checkpoint_state()``, ``check_checkpoint(arrays,
-        manifest, path)`` and ``restore_checkpoint(arrays, manifest)``. It calls
-        :meth:`step_done` for every step it completes.
+        manifest, path)`` and ``restore_checkpoint(arrays, manifest)``; optionally
+        ``started(restart)``, called once the state is set, before the first step (e.g. to open
+        field files, so a refused restart writes nothing). It calls :meth:`step_done` for every
+        step it completes.
 
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
         stepper is finished, ``max_steps`` steps are done in total, or a step fails; the history is
-        then written and, with ``checkpoint_every``, a last checkpoint saved.
+        then written and, with ``checkpoint_every`` and ``checkpoint_at_end``, a last checkpoint saved.
         """
-        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0):
-            raise InputError(f"--max-steps = {max_steps!r} must be an integer >= 0")
+        check_max_steps(max_steps)
         if self.history is None:
             self.history = stepper.history
         if restart:
             self.load_checkpoint(stepper)
+            log.info("restarted from step %d", stepper.steps_done)
+        if hasattr(stepper, "started"):
+            stepper.started(restart)
         if self.progress is not None:
             self.progress.restart(stepper.steps_done)
         self._last_checkpoint = stepper.steps_done if restart else None
@@ -454,7 +470,7 @@ class RunLifecycle:
                 log.warning("stopped: %s", reason)
                 break
         self.write_history()
-        if self.checkpoint_every and self._last_checkpoint != stepper.steps_done:
+        if self.checkpoint_every and self.checkpoint_at_end and self._last_checkpoint != stepper.steps_done:
             self.save_checkpoint(stepper)
         return RunOutcome(status, reason, int(stepper.steps_done))
 
