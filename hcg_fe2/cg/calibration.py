@@ -383,8 +383,8 @@ class CalibrationResult:
 class _Objective:
     """Stacked residual r(x) with Φ = ‖r‖², and the CG responses of the last evaluation."""
 
-    def __init__(self, setup: CalibrationSetup, targets: Targets):
-        self.setup, self.targets = setup, targets
+    def __init__(self, setup: CalibrationSetup, targets: Targets, on_evaluation=None):
+        self.setup, self.targets, self.on_evaluation = setup, targets, on_evaluation
         self.ops = {s: _operators(setup.coarse_mix, setup.box_length, s) for s in setup.cg_seeds}
         weights = np.array([h.weight for h in setup.histories], float)
         self.weights = weights / weights.sum()
@@ -420,18 +420,22 @@ class _Objective:
         if self.last_was_cached:         # the optimizer asked again for the last point
             return res
         self.log.append({"x": [float(v) for v in x], "objective": phi, "wall_time_s": time.perf_counter() - t0})
-        log.info("CG evaluation %d: %s → Φ = %.4e", len(self.log),
-                 ", ".join(f"{p} = {v:.5g}" for p, v in zip(self.setup.parameters, x)), phi)
+        log.debug("CG evaluation %d: %s → Φ = %.4e", len(self.log),
+                  ", ".join(f"{p} = {v:.5g}" for p, v in zip(self.setup.parameters, x)), phi)
+        if self.on_evaluation is not None:
+            self.on_evaluation(len(self.log), self.log[-1])
         return res
 
 
-def calibrate(setup: CalibrationSetup, targets: Targets | None = None) -> CalibrationResult:
+def calibrate(setup: CalibrationSetup, targets: Targets | None = None, on_evaluation=None) -> CalibrationResult:
     """Identify the CG parameters (nonlinear least squares, bounded; docs/hcg_calibration.md,
     'Targets and objective').
 
     Args:
         setup: :class:`CalibrationSetup` (validated on construction).
         targets: precomputed FS targets (must match the setup's histories); computed if None.
+        on_evaluation: ``on_evaluation(k, entry)`` after the k-th (1-based) new objective
+            evaluation; ``entry`` = {x, objective, wall_time_s} (the item of ``iterations``).
     """
     from scipy.optimize import least_squares
 
@@ -444,7 +448,7 @@ def calibrate(setup: CalibrationSetup, targets: Targets | None = None) -> Calibr
     for h, t in zip(setup.histories, targets.responses):
         if t.n == 0:
             raise InputError(f"the FS target of history {h.type!r} has no converged increment")
-    obj = _Objective(setup, targets)
+    obj = _Objective(setup, targets, on_evaluation)
     x0 = setup.start()
     lo = np.array([setup.bounds_of(p)[0] for p in setup.parameters])
     hi = np.array([setup.bounds_of(p)[1] for p in setup.parameters])

@@ -15,18 +15,19 @@ outputs, all written atomically:
 from __future__ import annotations
 
 import logging
-import time
 from pathlib import Path
 
 import numpy as np
 
 from hcg_fe2.cg.calibration import (calibrate, CalibrationSetup, characteristic_length_bound, compute_targets,
                                     DEFAULT_PARAMETERS, History, Targets)
-from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import mix_from_config
 from hcg_fe2.io.atomic import atomic_write_text
-from hcg_fe2.io.results import prepare_run_folder, save_figure, versions, write_history_csv, write_json
+from hcg_fe2.io.lifecycle import (History as RunHistory, prepare_run_folder, Progress, resolve_config as _resolve,
+                                  RunLifecycle, RunOutcome)
+from hcg_fe2.io.results import save_figure, versions, write_json
 from hcg_fe2.ldpm.material import material_from_config
 from hcg_fe2.rve.solver import SolverOptions
 
@@ -95,21 +96,29 @@ def _optimizer(o: dict) -> dict:
 
 def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
     """Load, override and validate a calibration configuration (no heavy work)."""
-    cfg = load_toml(path) if config is None else config
-    cfg = apply_overrides(cfg, overrides)
-    check_schema(cfg, SCHEMA)
+    return _resolve(path, overrides, config, schema=SCHEMA, validate=_validate)
+
+
+def _validate(cfg: dict) -> None:
     build_setup(cfg)
     if "solver" in cfg:
         SolverOptions.from_dict(dict(cfg["solver"]))
-    return cfg
 
 
 def run(cfg: dict, outdir):
-    """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`."""
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`.
+
+    One lifecycle step is one objective evaluation: a row of ``evaluations.csv`` (rewritten
+    after every evaluation) and a progress line. No checkpoints (the FS targets are the
+    expensive part and are reused through ``[output] targets``).
+    """
     setup = build_setup(cfg)
+    lc = RunLifecycle("cg-calibrate", cfg, outdir,
+                      history=RunHistory(["evaluation"] + list(setup.parameters) + ["objective", "wall_time_s"],
+                                      "hcg_fe2 HCG calibration: one row per objective evaluation; parameters in mm, "
+                                      "MPa; objective Φ dimensionless", filename="evaluations.csv"),
+                      progress=Progress(setup.max_evaluations, 1, "evaluation"))
+    outdir = lc.outdir
     target_file = cfg.get("output", {}).get("targets")
     targets = None
     if target_file and Path(target_file).is_file():
@@ -121,7 +130,13 @@ def run(cfg: dict, outdir):
     targets.save(outdir / "targets.h5")
     if target_file and not Path(target_file).is_file():
         targets.save(target_file)
-    result = calibrate(setup, targets)
+
+    def evaluation_done(k, e):
+        lc.step_done(k, [k] + e["x"] + [e["objective"], e["wall_time_s"]], text=lambda: (
+            ", ".join(f"{p} = {v:.5g}" for p, v in zip(setup.parameters, e["x"])) + f" → Φ = {e['objective']:.4e}"))
+        lc.write_history()
+
+    result = calibrate(setup, targets, on_evaluation=evaluation_done)
     info = {"config": cfg, "parameters": result.parameters,
             "fine_parameters": {p: float(getattr(setup.fine_material, p)) for p in setup.parameters},
             "objective": result.objective, "initial_objective": result.initial_objective,
@@ -134,12 +149,17 @@ def run(cfg: dict, outdir):
                          "characteristic_length_lower_bound_mm": characteristic_length_bound(t, setup.box_length)
                          if h.type == "uniaxial_tension" else None}
                         for h, t in zip(targets.histories, targets.responses)],
-            "wall_time_s": time.perf_counter() - t0, "versions": versions()}
+            "wall_time_s": lc.wall_time, "versions": versions()}
     write_json(outdir / "calibration.json", info)
-    write_history_csv(outdir / "evaluations.csv", "hcg_fe2 HCG calibration: one row per objective evaluation; "
-                      "parameters in mm, MPa; objective Φ dimensionless",
-                      ["evaluation"] + list(setup.parameters) + ["objective", "wall_time_s"],
-                      [[i + 1] + e["x"] + [e["objective"], e["wall_time_s"]] for i, e in enumerate(result.iterations)])
+    lc.write_history()
+    ok = result.optimizer_status > 0
+    lc.write_run_json({"parameters": result.parameters, "objective": result.objective,
+                       "initial_objective": result.initial_objective, "evaluations": len(result.iterations),
+                       "optimizer": info["optimizer"], "outputs": ["calibration.json", "evaluations.csv",
+                                                                   "cg_material.toml", "targets.h5", "fit.png"]},
+                      outcome=RunOutcome("completed" if ok else "stopped", "" if ok else result.optimizer_message,
+                                         len(result.iterations)),
+                      seeds={"fs": list(setup.fs_seeds), "cg": list(setup.cg_seeds)}, wall_time=info["wall_time_s"])
     _write_material_toml(outdir / "cg_material.toml", setup, result)
     _plot_fit(outdir / "fit.png", setup, targets, result.start_responses, result.cg_responses, cfg.get("title", "HCG calibration"))
     return result
