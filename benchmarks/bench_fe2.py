@@ -27,7 +27,8 @@ from hcg_fe2.parallel import install_abort_handler
 
 
 def fe2_problem(comm, element_size, steps, u_max):
-    from hcg_fe2.fe2.rve_material import RVESpec, make_rve_material
+    from hcg_fe2.fe2.rve_material import make_rve_material
+    from hcg_fe2.rve.spec import RVESpec
     from hcg_fe2.fe2.mesh import build_macro_mesh
     from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
     from hcg_fe2.fe2.problem import Dirichlet, MacroProblem

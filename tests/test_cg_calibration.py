@@ -86,8 +86,74 @@ def test_runner_rejects_bad_configs():
     for override, message in (("coarse_graining_factor=2.0", "L ≥ 5·n·da"),
                                ("parameters.names=['normal_modulus']", "elastic parameters"),
                                ("history.0.type='shear'", "history type"),
-                               ("rve.fs_seeds=[-1]", "rve.fs_seeds"),
+                               ("rve.seeds=[-1]", "rve.seeds"),
+                               ("rve.cg_seeds=[]", "rve.cg_seeds"),
                                ("optimizer.diff_step=0.5", "diff_step"),
-                               ("fine.mix='C99'", "mix preset")):
+                               ("rve.mix='C99'", "mix preset"),
+                               # the keys of the former style, each refused with its replacement
+                               ("fine.mix='benchmark'", r"^\[fine\] is gone: put mix and material in \[rve\]"),
+                               ("rve.fs_seeds=[1]", r"^rve.fs_seeds is gone: the fine-scale seeds are rve.seeds$"),
+                               ("solver.compute_tangent=false", r"^\[solver\] is gone from cg-calibrate: give the "
+                                                                "RVE solver options as rve.solver")):
         with pytest.raises(InputError, match=message):
             resolve_config(cfg, [override])
+
+
+RUN_CONFIG = """
+title = "tiny calibration"
+coarse_graining_factor = 1.0
+[rve]
+mix = "benchmark"
+material = "A"
+box_length = 60.0
+seeds = [1]
+cg_seeds = [1]
+solver = { compute_tangent = false }
+[[history]]
+type = "uniaxial_tension"
+max_strain = 1.5e-4
+increments = 5
+stop_after_peak = 0.5
+[parameters]
+names = ["tensile_strength"]
+initial = { tensile_strength = 4.0 }
+[optimizer]
+max_evaluations = 1
+"""
+
+#: calibration.json keys (unchanged by the move to the run lifecycle)
+CALIBRATION_KEYS = {"config", "parameters", "fine_parameters", "objective", "initial_objective", "evaluations",
+                    "optimizer", "coarse_mix", "fs_seeds", "cg_seeds", "cg_material", "targets", "wall_time_s",
+                    "versions"}
+
+
+def test_runner_outputs(tmp_path):
+    """cg-calibrate end to end (a few evaluations of one 60 mm RVE): calibration.json keeps its keys,
+    evaluations.csv holds the same evaluations, run.json is the lifecycle's."""
+    import json
+    import types
+
+    from hcg_fe2.cg.run import cmd_calibrate
+    from hcg_fe2.io.results import read_history_csv
+
+    cfg = tmp_path / "cal.toml"
+    cfg.write_text(RUN_CONFIG)
+    out = tmp_path / "out"
+    assert cmd_calibrate(types.SimpleNamespace(config=str(cfg), outdir=str(out), set=[])) == 0
+    cal = json.loads((out / "calibration.json").read_text())
+    assert set(cal) == CALIBRATION_KEYS
+    assert cal["fs_seeds"] == [1] and cal["cg_seeds"] == [1]
+    assert cal["config"]["rve"]["seeds"] == [1]
+    ev = read_history_csv(out / "evaluations.csv")
+    assert list(ev) == ["evaluation", "tensile_strength", "objective", "wall_time_s"]
+    assert len(ev["evaluation"]) == len(cal["evaluations"]) >= 2
+    assert np.allclose(ev["objective"], [e["objective"] for e in cal["evaluations"]], rtol=1e-12, atol=0)
+    assert ev["tensile_strength"][0] == 4.0 and ev["objective"][0] == pytest.approx(cal["initial_objective"])
+    info = json.loads((out / "run.json").read_text())
+    assert info["command"] == "cg-calibrate" and info["seeds"] == {"fs": [1], "cg": [1]}
+    assert info["evaluations"] == len(cal["evaluations"]) and info["parameters"] == cal["parameters"]
+    # max_evaluations = 1 ends the optimizer on its evaluation budget (status 0): run.json says so
+    assert cal["optimizer"]["status"] == 0
+    assert info["status"] == "stopped" and info["reason"] == cal["optimizer"]["message"] and "versions" in info
+    for name in ("cg_material.toml", "targets.h5", "fit.png", "config.resolved.json"):
+        assert (out / name).is_file(), name

@@ -64,8 +64,11 @@ def test_cg_rve_has_n_cubed_fewer_particles_and_the_same_elastic_response():
 
 def test_fe2_and_rve_configs_accept_a_coarse_grained_mix():
     from hcg_fe2.fe2.run import _rve_spec
-    from hcg_fe2.rve.run import _mix
+    from hcg_fe2.rve.run import rve_spec
 
-    spec = _rve_spec({"rve": {"mix": {"preset": "benchmark", "coarse_graining_factor": 1.5}, "box_length": 72.0}})
+    spec = _rve_spec({"rve": {"mix": {"preset": "benchmark", "coarse_graining_factor": 1.5}, "box_length": 72.0,
+                              "material": "A"}})
     assert spec.mix.max_aggregate_diameter == 18.0
-    assert _mix({"rve": {"mix": {"preset": "C40", "coarse_graining_factor": 2.0}}}).min_aggregate_diameter == 10.0
+    spec = rve_spec({"rve": {"mix": {"preset": "C40", "coarse_graining_factor": 2.0}, "box_length": 80.0,
+                             "material": "C40"}})
+    assert spec.mix.min_aggregate_diameter == 10.0

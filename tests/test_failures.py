@@ -482,7 +482,8 @@ def test_rve_path_whose_increments_all_fail_exits_1(tmp_path, capsys):
     out = tmp_path / "rve"
     rc, _, err = cli(capsys, "rve", ROOT / "demos" / "configs" / "rve_uniaxial_tension.toml", "--outdir", out,
                      "--set", "rve.box_length=48", "--set", "path.increments=1", "--set", "path.max_strain=0.01",
-                     "--set", "path.max_cuts=0", "--set", "solver.max_iterations=1", "--set", "solver.max_cuts=0")
+                     "--set", "path.max_cuts=0", "--set", "rve.solver.max_iterations=1",
+                     "--set", "rve.solver.max_cuts=0")
     assert rc == 1
     assert_one_error_line(err, "RunError: no increment of the uniaxial_tension path converged")
     assert not out.exists()

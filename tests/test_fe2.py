@@ -44,7 +44,7 @@ def prism():
 
 @pytest.fixture(scope="module")
 def rve_spec():
-    from hcg_fe2.fe2.rve_material import RVESpec
+    from hcg_fe2.rve.spec import RVESpec
     from hcg_fe2.geometry.mix import get_mix
     from hcg_fe2.ldpm.material import get_material
 

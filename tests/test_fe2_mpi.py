@@ -106,7 +106,8 @@ def test_one_and_two_ranks_same_reactions_and_one_evaluation_per_point():
 @pytest.mark.mpi
 def test_rve_pool_seeds_from_global_cells_rank_independent():
     """Adaptive RVEs with a pool of 2 geometry realizations, chosen by global cell index."""
-    from hcg_fe2.fe2.rve_material import RVESpec, make_rve_material
+    from hcg_fe2.fe2.rve_material import make_rve_material
+    from hcg_fe2.rve.spec import RVESpec
     from hcg_fe2.geometry.mix import get_mix
     from hcg_fe2.ldpm.material import get_material
 

@@ -127,7 +127,8 @@ def test_resolve_config_order_and_removed_keys(tmp_path):
 
 
 def test_progress_line(caplog):
-    p = Progress(total=10, every=5, unit="increment", start=2)
+    logger = logging.getLogger("tests.progress")    # propagates to caplog (the package logger may not)
+    p = Progress(total=10, every=5, unit="increment", start=2, logger=logger)
     p.t0 -= 4.0                                    # 4 s for increments 3..6
     line = p.line(6, "λ = 0.6")
     assert line.startswith("increment 6/10  λ = 0.6  ")
@@ -135,7 +136,7 @@ def test_progress_line(caplog):
     assert rate == pytest.approx(1.0, rel=0.01)     # 4 increments in 4 s
     assert line.endswith("ETA 4 s")                 # 4 left at 1/s
     assert p.line(6, fraction=0.8).endswith("ETA 1 s")   # 0.2 → 0.8 of the work in 4 s: 0.2 left in 1.3 s
-    with caplog.at_level(logging.INFO, logger="hcg_fe2.io.lifecycle"):
+    with caplog.at_level(logging.INFO, logger="tests.progress"):
         p.report(4, "not due")
         p.report(5, lambda: "due")
         p.report(10, "last")

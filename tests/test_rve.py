@@ -421,8 +421,7 @@ title = "test"
 mix = "benchmark"
 box_length = 50.0
 seed = 1
-[material]
-preset = "A"
+material = { preset = "A" }
 [path]
 type = "uniaxial_tension"
 max_strain = 1.0e-4
@@ -451,7 +450,12 @@ def test_runner_outputs_and_bad_configs(tmp_path):
                      (CONFIG.replace("uniaxial_tension", "shear"), "path.type"),
                      (CONFIG.replace("box_length = 50.0", "box_length = 30.0"), "box_length"),
                      (CONFIG.replace("increments = 4", "increments = 4\nmax_pressure = 3.0"), "does not use"),
-                     (CONFIG + "[solver]\nmethod = 'bfgs'\n", "method")):
+                     (CONFIG.replace("seed = 1", "seed = 1\nsolver = { method = 'bfgs' }"), "method"),
+                     (CONFIG + "[solver]\nmethod = 'auto'\n", r"^\[solver\] is gone from RVE runs: give the RVE solver "
+                      "options as rve.solver"),
+                     (CONFIG.replace('material = { preset = "A" }', '[material]\npreset = "A"'),
+                      r"^\[material\] is gone from RVE runs: give the facet material as rve.material"),
+                     (CONFIG.replace('material = { preset = "A" }\n', ''), "missing rve.material")):
         p = tmp_path / "bad.toml"
         p.write_text(bad)
         with pytest.raises(InputError, match=msg):

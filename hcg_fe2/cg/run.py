@@ -1,15 +1,19 @@
 # SPDX-License-Identifier: MIT
 """``hcg-fe2 cg-calibrate CONFIG.toml --outdir DIR``: an HCG calibration as a user runs it.
 
-Owns the TOML schema of calibrations (README, "Coarse-graining calibration"), the run and its
-outputs, all written atomically:
+Owns the TOML schema of calibrations (docs/configuration.md, "Coarse-graining calibration"; the
+fine-scale RVE is an RVE table, ``hcg_fe2.rve.spec``), the run and its outputs, all written
+atomically through the run lifecycle (``hcg_fe2.io.lifecycle``):
 
 * ``targets.h5`` — the FS target responses (reused by a later run with ``[output] targets``);
 * ``calibration.json`` — resolved config, identified parameters, objective at the start and
   the optimum, every evaluation (parameters, Φ, wall time), seeds, versions, wall time;
-* ``evaluations.csv`` — the same evaluations as a table;
+* ``evaluations.csv`` — the same evaluations as a table (the run history, rewritten after
+  every evaluation);
+* ``run.json`` — the lifecycle's record: command, status, seeds, wall time, versions;
 * ``cg_material.toml`` — the identified CG facet material as a ``[material]`` table that a
-  discrete, RVE or FE² config can include (``preset`` + the identified fields);
+  discrete config can include (``preset`` + the identified fields; in an RVE table of an RVE
+  or FE² config the same fields go into ``material = {...}``);
 * ``fit.png`` — FS targets vs CG responses at the start and at the optimum, per history.
 """
 from __future__ import annotations
@@ -21,42 +25,43 @@ import numpy as np
 
 from hcg_fe2.cg.calibration import (calibrate, CalibrationSetup, characteristic_length_bound, compute_targets,
                                     DEFAULT_PARAMETERS, History, Targets)
-from hcg_fe2.config import add_run_command, ANY
+from hcg_fe2.config import add_run_command, ANY, Gone
 from hcg_fe2.errors import InputError
-from hcg_fe2.geometry.mix import mix_from_config
 from hcg_fe2.io.atomic import atomic_write_text
 from hcg_fe2.io.lifecycle import (History as RunHistory, prepare_run_folder, Progress, resolve_config as _resolve,
                                   RunLifecycle, RunOutcome)
 from hcg_fe2.io.results import save_figure, versions, write_json
-from hcg_fe2.ldpm.material import material_from_config
-from hcg_fe2.rve.solver import SolverOptions
+from hcg_fe2.rve.spec import RVESpec
 
 log = logging.getLogger(__name__)
 
 SCHEMA = {
     "title": ANY,
-    "fine": {"mix": ANY, "material": ANY},
     "coarse_graining_factor": ANY,
-    "rve": {"box_length": ANY, "fs_seeds": ANY, "cg_seeds": ANY},
+    # the RVE table (fine-scale mix, material, seeds; solver of FS and CG RVEs) + cg_seeds,
+    # checked by RVESpec.from_table
+    "rve": ANY,
     "history": [{"type": ANY, "max_strain": ANY, "increments": ANY, "weight": ANY, "stop_after_peak": ANY}],
     "parameters": {"names": ANY, "bounds": ANY, "initial": ANY},
-    "solver": ANY,
     "optimizer": {"max_evaluations": ANY, "diff_step": ANY, "parameter_tolerance": ANY},
     "output": {"targets": ANY},
+    "fine": Gone("[fine] is gone: put mix and material in [rve] (rve.mix, rve.material)"),
+    "solver": Gone("[solver] is gone from cg-calibrate: give the RVE solver options as rve.solver (a table)"),
 }
+#: Default seeds of the FS (``rve.seeds``) and CG (``rve.cg_seeds``) realizations.
+DEFAULT_FS_SEEDS, DEFAULT_CG_SEEDS = (1, 2), (11, 12, 13)
 
 
 def build_setup(cfg: dict):
     """The :class:`~hcg_fe2.cg.calibration.CalibrationSetup` of a configuration (validated)."""
-    for key in ("fine", "coarse_graining_factor", "rve", "history"):
+    for key in ("coarse_graining_factor", "rve", "history"):
         if key not in cfg:
             raise InputError(f"missing {key!r} in the calibration configuration")
-    fine = cfg["fine"]
-    mix = mix_from_config(fine.get("mix", "benchmark"))
-    material = material_from_config(fine.get("material", {"preset": "A"}))
-    rve = cfg["rve"]
-    if "box_length" not in rve:
-        raise InputError("missing rve.box_length (mm)")
+    spec = RVESpec.from_table(cfg["rve"], "rve", keys=("seeds",), extra=("cg_seeds",))
+    cg_seeds = cfg["rve"].get("cg_seeds", DEFAULT_CG_SEEDS)
+    if not isinstance(cg_seeds, (list, tuple)) or not cg_seeds or \
+            not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in cg_seeds):
+        raise InputError(f"rve.cg_seeds = {cg_seeds!r} must be a non-empty list of integers >= 0")
     histories = []
     for i, h in enumerate(cfg["history"]):
         if "type" not in h:
@@ -67,17 +72,12 @@ def build_setup(cfg: dict):
     for k, v in bounds.items():
         if len(v) != 2:
             raise InputError(f"parameters.bounds.{k} must be [low, high]")
-    seeds = {}
-    for key, default in (("fs_seeds", (1, 2)), ("cg_seeds", (11, 12, 13))):
-        s = rve.get(key, default)
-        if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in s):
-            raise InputError(f"rve.{key} = {s!r} must be a list of integers >= 0")
-        seeds[key] = tuple(s)
-    return CalibrationSetup(fine_mix=mix, fine_material=material,
+    return CalibrationSetup(fine_mix=spec.mix, fine_material=spec.material,
                             coarse_graining_factor=float(cfg["coarse_graining_factor"]),
-                            box_length=float(rve["box_length"]), histories=histories, **seeds,
+                            box_length=spec.box_length, histories=histories,
+                            fs_seeds=spec.seeds or DEFAULT_FS_SEEDS, cg_seeds=tuple(cg_seeds),
                             parameters=tuple(params.get("names", DEFAULT_PARAMETERS)), bounds=bounds,
-                            initial=dict(params.get("initial", {})), solver_options=dict(cfg.get("solver", {})),
+                            initial=dict(params.get("initial", {})), solver_options=dict(spec.solver),
                             **_optimizer(cfg.get("optimizer", {})))
 
 
@@ -101,8 +101,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
 
 def _validate(cfg: dict) -> None:
     build_setup(cfg)
-    if "solver" in cfg:
-        SolverOptions.from_dict(dict(cfg["solver"]))
 
 
 def run(cfg: dict, outdir):

@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: MIT
 """``hcg-fe2 run CONFIG.toml``: a discrete LDPM test as a user runs it (config → outputs).
 
-Owns the TOML schema of discrete runs (documented in README.md, "Discrete runs"), the run loop
-with progress reports, checkpoints and restart, and the output files: ``history.csv``,
+Owns the TOML schema of discrete runs (docs/configuration.md, "Discrete runs"), the explicit
+step (:class:`DiscreteRun`, a stepper of the run lifecycle ``hcg_fe2.io.lifecycle``, which does
+the loop, progress reports, checkpoints and restart), and the output files: ``history.csv``,
 ``run.json``, ``fields.xdmf`` (nodal displacements and rotations, P1), ``facets/*.vtu`` +
 ``facets.pvd`` (crack opening, damage) and ``load_displacement.png``. All files are written by
 rank 0 (or collectively for XDMF) and atomically where they are replaced.

@@ -43,18 +43,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcg_fe2.errors import InputError
+from hcg_fe2.rve.spec import point_seed  # noqa: F401  (the seed of a point's RVE)
 
 __all__ = ["MaterialResponse", "GaussPointMaterial", "point_seed"]
-
-
-def point_seed(seed: int, global_cell: int) -> int:
-    """Random seed of the RVE at a macro cell: ``SeedSequence(seed, spawn_key=(global_cell,))``.
-
-    Depends only on the run seed and the *global* (partition-independent) cell index, so a
-    point gets the same RVE on any number of ranks. Returns a non-negative int < 2³¹.
-    """
-    ss = np.random.SeedSequence(int(seed), spawn_key=(int(global_cell),))
-    return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
 
 
 @dataclass

@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: MIT
 """``hcg-fe2 fe2 CONFIG.toml --outdir DIR``: an FE² test as a user runs it (config → outputs).
 
-Owns the TOML schema of FE² runs (README, "FE² runs"), the load-stepping loop with progress
-reports on rank 0, checkpoints/restart, and the output files of a run folder:
+Owns the TOML schema of FE² runs (docs/configuration.md, "FE² runs"; ``[material.rve]`` is an
+RVE table, ``hcg_fe2.rve.spec``), the load step (:class:`FE2Run`, a stepper of the run lifecycle
+``hcg_fe2.io.lifecycle``, which does the loop, progress on rank 0, checkpoints/restart), and the
+output files of a run folder:
 
 * ``history.csv`` — one row per converged increment: load factor, mean displacement (mm) and
   reaction force (N) of every loaded/supported surface, Newton iterations, attempts, final
@@ -18,7 +20,6 @@ reports on rank 0, checkpoints/restart, and the output files of a run folder:
 """
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -26,20 +27,19 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
-from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material, RVESpec
-from hcg_fe2.geometry.mix import mix_from_config
+from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material
 from hcg_fe2.geometry.shapes import make_shape
-from hcg_fe2.io.checkpoint import (checkpoint_file, pickled, read_checked_collectively, read_checkpoint, unpickled,
-                                   write_checkpoint)
-from hcg_fe2.io.results import (plot_history_columns, prepare_run_folder, read_history_csv, versions, write_history_csv,
-                                write_json)
-from hcg_fe2.ldpm.material import material_from_config
+from hcg_fe2.io.checkpoint import pickled, unpickled
+from hcg_fe2.io.lifecycle import (check_max_steps, History, prepare_run_folder, Progress, resolve_config as _resolve,
+                                  RunLifecycle)
+from hcg_fe2.io.results import plot_history_columns, read_history_csv
+from hcg_fe2.rve.spec import RVESpec
 
 log = logging.getLogger(__name__)
 
@@ -52,8 +52,7 @@ SCHEMA = {
     "mesh": {"shape": ANY, "size": ANY, "element_size": ANY},
     "material": {"model": ANY, "adaptive": ANY, "threshold": ANY, "E": ANY, "nu": ANY, "k0": ANY, "p": ANY,
                  "tangent": ANY,
-                 "rve": {"mix": ANY, "box_length": ANY, "seed": ANY, "realizations": ANY, "facet": ANY,
-                         "solver": ANY}},
+                 "rve": ANY},  # the RVE table, checked by RVESpec.from_table
     "bc": [{"surface": ANY, "ux": ANY, "uy": ANY, "uz": ANY}],
     "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
              "easy_iterations": ANY},
@@ -85,15 +84,9 @@ class FE2Summary:
 # configuration
 # ----------------------------------------------------------------------------------------------
 
-def _facet_material(rve_cfg: dict):
-    return material_from_config(rve_cfg.get("facet", {}), default_preset="A")
-
-
-def _rve_spec(mcfg: dict):
-    r = dict(mcfg.get("rve", {}))
-    return RVESpec(mix=mix_from_config(r.get("mix", "benchmark")), material=_facet_material(r),
-                   box_length=float(r.get("box_length", 50.0)), seed=r.get("seed", 0),
-                   realizations=r.get("realizations", 1), solver=dict(r.get("solver", {})))
+def _rve_spec(mcfg: dict) -> RVESpec:
+    """The RVE of the ``[material.rve]`` table (the RVE table style of every command)."""
+    return RVESpec.from_table(mcfg.get("rve", {}), "material.rve", keys=("seed", "realizations"))
 
 
 def _parse_bc(cfg: dict) -> list:
@@ -140,9 +133,11 @@ def _load_path(cfg: dict) -> list:
 
 def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
     """Load, override and validate an FE² configuration (no heavy work). Returns the dict."""
-    cfg = load_toml(path) if config is None else config
-    cfg = apply_overrides(cfg, overrides)
-    check_schema(cfg, SCHEMA)
+    return _resolve(path, overrides, config, schema=SCHEMA, validate=_validate)
+
+
+def _validate(cfg: dict) -> None:
+    """Values of a schema-checked FE² configuration (InputError naming the entry); fills defaults."""
     for key in ("mesh", "material", "bc"):
         if key not in cfg:
             raise InputError(f"missing [{key}] in the FE² configuration")
@@ -175,7 +170,6 @@ def resolve_config(path=None, overrides=None, config: dict | None = None) -> dic
     for key in ("fields_every", "checkpoint_every"):
         if key in out and not (isinstance(out[key], int) and out[key] >= 0):
             raise InputError(f"output.{key} = {out[key]!r} must be an integer number of steps >= 0")
-    return cfg
 
 
 def build_material_factory(cfg: dict):
@@ -203,7 +197,15 @@ def build_material_factory(cfg: dict):
 # ----------------------------------------------------------------------------------------------
 
 class FE2Run:
-    """Set up an FE² run from a validated config (collective)."""
+    """Set up an FE² run from a validated config (collective).
+
+    The stepper of :class:`~hcg_fe2.io.lifecycle.RunLifecycle`: ``advance()`` is one nominal load
+    increment (with its cut-backs); every converged increment is one history row and one
+    lifecycle step.
+    """
+
+    checkpoint_arrays_required = ("u", "points")
+    checkpoint_keys_required = ("load_factor", "increment", "segment", "elapsed_s", "attempts", "cutbacks", "cells")
 
     def __init__(self, cfg: dict, comm, outdir: Path):
         self.cfg, self.comm, self.outdir = cfg, comm, Path(outdir)
@@ -228,11 +230,18 @@ class FE2Run:
             self.columns += [f"{name}.{k}_N" for k in ("Fx", "Fy", "Fz")]
         self.columns += ["newton_iterations", "attempts", "residual_N", "active_fraction", "evaluations",
                          "wall_time_s"]
-        self.rows: list = []
+        self.history = History(self.columns, "hcg_fe2 FE² run history; units: mm, N, s; reactions = forces of the "
+                               "supports on the specimen, displacements = mean over the surface nodes")
+        self.lifecycle: RunLifecycle | None = None
         self.segment = 0
         self._xdmf = None
         self._t_start = time.perf_counter()
         self._elapsed0 = 0.0
+
+    @property
+    def rows(self) -> list:
+        """The history rows recorded so far."""
+        return self.history.rows
 
     # ------------------------------------------------------------------ per step
     def _on_step(self, rec) -> None:
@@ -243,21 +252,30 @@ class FE2Run:
             row += list(disp[name]) + list(react[name])
         row += [rec.iterations, rec.attempts, rec.residuals[-1] if rec.residuals else 0.0, rec.active_fraction,
                 rec.evaluations, self._elapsed0 + time.perf_counter() - self._t_start]
-        self.rows.append(row)
         n_act = ("-" if rec.active_fraction != rec.active_fraction else
                  f"{int(round(rec.active_fraction * self.macro_mesh.n_cells))}/{self.macro_mesh.n_cells}")
         load_name = self._load_surface()
         f = react[load_name][self._load_component()]
-        log.info("step %3d  λ = %.4f  Newton %d (attempts %d)  |R| = %.2e N  %s.F = %.5g N  active %s  "
-                 "%.1f s", rec.step, rec.load_factor, rec.iterations, rec.attempts,
-                 rec.residuals[-1] if rec.residuals else 0.0, load_name, f, n_act, rec.wall_time)
+        text = (f"λ = {rec.load_factor:.4f}  Newton {rec.iterations} (attempts {rec.attempts})  |R| = "
+                f"{rec.residuals[-1] if rec.residuals else 0.0:.2e} N  {load_name}.F = {f:.5g} N  active {n_act}  "
+                f"{rec.wall_time:.1f} s")
         if rec.rates:
             log.debug("          convergence orders %s", " ".join(f"{r:.2f}" for r in rec.rates))
         if self.fields_every and rec.step % self.fields_every == 0:
             self.write_fields()
-        if self.checkpoint_every and rec.step % self.checkpoint_every == 0:
-            self.write_history()
-            self.save_checkpoint()
+        if self.lifecycle is None:  # driven without a lifecycle (tests, benchmarks)
+            self.history.append(row)
+            return
+        self.lifecycle.step_done(rec.step, row, text=text, fraction=self.path_fraction())
+
+    def path_fraction(self) -> float:
+        """Fraction of the load path done (segments of equal weight)."""
+        if self.segment >= len(self.path):
+            return 1.0
+        target = self.path[self.segment]
+        start = 0.0 if self.segment == 0 else self.path[self.segment - 1]
+        part = abs(self.solver.load_factor - start) / max(abs(target - start), 1e-300)
+        return (self.segment + min(part, 1.0)) / len(self.path)
 
     def _load_surface(self) -> str:
         return next(d.surface for d in self.bcs if d.load != 0.0)
@@ -265,37 +283,42 @@ class FE2Run:
     def _load_component(self) -> int:
         return next(d.component for d in self.bcs if d.load != 0.0)
 
-    def loop(self, max_steps: int | None = None) -> bool:
-        """Follow the load path; True when it is complete."""
+    # ------------------------------------------------------------------ the step
+    @property
+    def steps_done(self) -> int:
+        return len(self.solver.records)
+
+    def started(self, restart: bool) -> None:
+        """Open the fields file once the state is set (a restart writes to a new file)."""
+        self.open_fields(append=restart)
+        if not restart and self.fields_every:
+            self.write_fields()
+
+    def finished(self) -> bool:
+        """True when the load path is complete (segments whose target is reached are passed)."""
         s = self.solver
-        while self.segment < len(self.path):
-            target = self.path[self.segment]
-            start = 0.0 if self.segment == 0 else self.path[self.segment - 1]
-            nominal = abs(target - start) / self.steps_per_segment
-            while abs(target - s.load_factor) > 1e-14 * max(1.0, abs(target)):
-                if max_steps is not None and len(s.records) >= max_steps:
-                    return False
-                nxt = s.load_factor + np.sign(target - s.load_factor) * min(nominal, abs(target - s.load_factor))
-                # one nominal increment at a time (cut-backs inside), so progress is regular
-                try:
-                    s.advance_to(float(nxt) if abs(target - nxt) > 1e-12 * max(1.0, abs(target)) else target,
-                                 nominal_increment=nominal)
-                except ConvergenceError as err:
-                    log.warning("stopped: %s", err)
-                    self.stopped = str(err)
-                    return False
+        while self.segment < len(self.path) and \
+                abs(self.path[self.segment] - s.load_factor) <= 1e-14 * max(1.0, abs(self.path[self.segment])):
             self.segment += 1
-        return True
+        return self.segment >= len(self.path)
 
-    # ------------------------------------------------------------------ history, plot, json
-    def write_history(self) -> None:
-        if self.comm.rank != 0:
-            return
+    def advance(self) -> str | None:
+        """One nominal increment towards the current segment's target (cut-backs inside, so
+        progress is regular); the reason when it cannot converge."""
+        s = self.solver
+        target = self.path[self.segment]
+        start = 0.0 if self.segment == 0 else self.path[self.segment - 1]
+        nominal = abs(target - start) / self.steps_per_segment
+        nxt = s.load_factor + np.sign(target - s.load_factor) * min(nominal, abs(target - s.load_factor))
+        try:
+            s.advance_to(float(nxt) if abs(target - nxt) > 1e-12 * max(1.0, abs(target)) else target,
+                         nominal_increment=nominal)
+        except ConvergenceError as err:
+            self.stopped = str(err)
+            return self.stopped
+        return None
 
-        write_history_csv(self.outdir / "history.csv",
-                          "hcg_fe2 FE² run history; units: mm, N, s; reactions = forces of the supports on the "
-                          "specimen, displacements = mean over the surface nodes", self.columns, self.rows)
-
+    # ------------------------------------------------------------------ plot, json
     def plot(self) -> None:
         if self.comm.rank != 0 or not self.rows:
             return
@@ -321,25 +344,19 @@ class FE2Run:
         tot["active_fraction"] = mat.active_fraction(self.comm) if hasattr(mat, "active_fraction") else None
         return {"material": tot, "timers_max_over_ranks_s": timers}
 
-    def write_run_json(self, wall: float, completed: bool) -> dict:
-        stats = self.statistics()
-        if self.comm.rank != 0:
-            return stats
-
+    def run_info(self, stats: dict, completed: bool) -> dict:
+        """The FE² entries of run.json (the lifecycle adds config, status, seeds, wall time, versions)."""
         s = self.solver
-        info = {"config": self.cfg, "completed": completed, "stopped": getattr(self, "stopped", None),
+        return {"completed": completed, "stopped": getattr(self, "stopped", None),
                 "ranks": self.comm.size,
                 "mesh": {"cells": self.macro_mesh.n_cells, "element_size_mm": self.macro_mesh.element_size,
                          "surfaces": self.macro_mesh.surfaces, "shape": self.macro_mesh.shape},
                 "material": self.problem.material.name, "statistics": stats,
                 "steps": len(s.records), "load_factor": s.load_factor, "attempts": s.total_attempts,
-                "cutbacks": s.total_cutbacks, "wall_time_s": wall, "setup_time_s": self.setup_time,
+                "cutbacks": s.total_cutbacks, "setup_time_s": self.setup_time,
                 "newton": [{"step": r.step, "load_factor": r.load_factor, "iterations": r.iterations,
                             "attempts": r.attempts, "residuals": r.residuals, "rates": r.rates,
-                            "failures": r.failures} for r in s.records],
-                "versions": versions()}
-        write_json(self.outdir / "run.json", info)
-        return stats
+                            "failures": r.failures} for r in s.records]}
 
     # ------------------------------------------------------------------ fields
     def open_fields(self, append: bool = False) -> None:
@@ -383,48 +400,39 @@ class FE2Run:
             raise RuntimeError("P1 dofs not covered by the cell geometry")
         return out
 
-    def save_checkpoint(self) -> None:
-        """Committed state in partition-independent form, one atomic file (collective)."""
+    def checkpoint_state(self):
+        """Committed state in partition-independent form (collective): (arrays on rank 0, manifest)."""
         p, s = self.problem, self.solver
         n_own = p.V.dofmap.index_map.size_local
         idx = self._node_input_index()[:n_own]
         u = p.u_committed[:3 * n_own].reshape(-1, 3)
         nodes = self.comm.gather((idx, u), root=0)
         points = self.comm.gather((p.global_index, p.material.checkpoint_points()), root=0)
-        if self.comm.rank == 0:
-            ids = np.concatenate([a for a, _ in nodes])
-            uu = np.zeros((int(ids.max()) + 1 if ids.size else 0, 3))
-            uu[ids] = np.concatenate([b for _, b in nodes])
-            by_cell = [None] * self.macro_mesh.n_cells
-            for gi, items in points:
-                for c, it in zip(gi, items):
-                    by_cell[int(c)] = it
-            write_checkpoint(self.outdir, {"u": uu, "points": pickled(by_cell)},
-                             {"kind": "fe2", "step": len(s.records), "load_factor": s.load_factor,
-                              "increment": s.increment, "segment": self.segment, "ranks": self.comm.size,
-                              "history_rows": len(self.rows), "rows": self.rows,
-                              "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
-                              "attempts": s.total_attempts, "cutbacks": s.total_cutbacks,
-                              "cells": self.macro_mesh.n_cells})
-        self.comm.barrier()
+        manifest = {"load_factor": s.load_factor, "increment": s.increment, "segment": self.segment,
+                    "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
+                    "attempts": s.total_attempts, "cutbacks": s.total_cutbacks, "cells": self.macro_mesh.n_cells}
+        if self.comm.rank != 0:
+            return None, manifest
+        ids = np.concatenate([a for a, _ in nodes])
+        uu = np.zeros((int(ids.max()) + 1 if ids.size else 0, 3))
+        uu[ids] = np.concatenate([b for _, b in nodes])
+        by_cell = [None] * self.macro_mesh.n_cells
+        for gi, items in points:
+            for c, it in zip(gi, items):
+                by_cell[int(c)] = it
+        return {"u": uu, "points": pickled(by_cell)}, manifest
 
-    def _read_checked_checkpoint(self):
-        path = checkpoint_file(self.outdir)
-        arrays, manifest = read_checkpoint(
-            self.outdir, ("u", "points"),
-            ("step", "load_factor", "increment", "segment", "rows", "history_rows", "elapsed_s", "attempts",
-             "cutbacks", "cells"))
+    def check_checkpoint(self, arrays, manifest, path) -> None:
+        """The FE² checks of a checkpoint (the lifecycle checked the file and the rows)."""
         if manifest["cells"] != self.macro_mesh.n_cells:
             raise InputError(f"checkpoint {path} has {manifest['cells']} cells, this mesh {self.macro_mesh.n_cells}: "
                              "keep the same configuration")
         if int(manifest["step"]) != len(manifest["rows"]):
             raise InputError(f"checkpoint {path}: step {manifest['step']} but {len(manifest['rows'])} history rows: "
                              "refusing to restart from an inconsistent checkpoint")
-        return arrays, manifest
 
-    def load_checkpoint(self) -> None:
-        """Restore the state written by :meth:`save_checkpoint` (any partition; collective)."""
-        arrays, manifest = read_checked_collectively(self.comm, self._read_checked_checkpoint)
+    def restore_checkpoint(self, arrays, manifest) -> None:
+        """Restore the state of a checked checkpoint (any partition; every rank)."""
         p, s = self.problem, self.solver
         idx = self._node_input_index()
         p.u.x.array[:] = arrays["u"][idx].ravel()
@@ -436,7 +444,6 @@ class FE2Run:
         s.load_factor = float(manifest["load_factor"])
         s.increment = manifest["increment"]
         s.total_attempts, s.total_cutbacks = int(manifest["attempts"]), int(manifest["cutbacks"])
-        self.rows = [list(r) for r in manifest["rows"]]
         s.records = [StepRecord(step=int(r[0]), load_factor=float(r[1]), iterations=0, attempts=0, residuals=[],
                                 rates=[], active_fraction=float("nan"), wall_time=0.0, evaluations=0)
                      for r in self.rows]
@@ -458,29 +465,20 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD if comm is None else comm
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0):
-        raise InputError(f"--max-steps = {max_steps!r} must be an integer >= 0")
-    outdir = Path(outdir)
-    if comm.rank == 0:
-        outdir.mkdir(parents=True, exist_ok=True)
-    comm.barrier()
-    t_wall = time.perf_counter()
+    check_max_steps(max_steps)
+    lc = RunLifecycle("fe2", cfg, outdir, comm, checkpoint_every=int(cfg.get("output", {}).get("checkpoint_every", 0)))
+    outdir = lc.outdir
     r = FE2Run(cfg, comm, outdir)
-    if restart:
-        r.load_checkpoint()
-        log.info("restarted from step %d (λ = %.6g)", len(r.solver.records), r.solver.load_factor)
+    r.lifecycle, lc.history = lc, r.history
+    lc.progress = Progress(len(r.path) * r.steps_per_segment, 1, "step", root=comm.rank == 0)
     log.info("FE² %s: %d cells, %d rank(s), material %s, path %s × %d increments", cfg.get("title", ""),
              r.macro_mesh.n_cells, comm.size, r.problem.material.name, r.path, r.steps_per_segment)
-    r.open_fields(append=restart)
-    if not restart and r.fields_every:
-        r.write_fields()
-    completed = r.loop(max_steps)
-    r.write_history()
+    outcome = lc.run(r, restart=restart, max_steps=max_steps)
+    completed = outcome.completed
     r.close_fields()
-    if r.checkpoint_every:
-        r.save_checkpoint()
-    wall = time.perf_counter() - t_wall
-    stats = r.write_run_json(wall, completed)
+    wall = lc.wall_time
+    stats = r.statistics()  # collective
+    lc.write_run_json(r.run_info(stats, completed), outcome=outcome, seeds=_seeds(cfg), wall_time=wall)
     r.plot()
     s = r.solver
     summary = FE2Summary(outdir=outdir, steps=len(s.records), load_factor=s.load_factor, wall_time=wall,
@@ -491,6 +489,15 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
                          completed=completed)
     r.problem.destroy()
     return summary
+
+
+def _seeds(cfg: dict) -> dict:
+    """Seeds of run.json: the RVE run seed (per-point seeds derive from it), if RVEs are used."""
+    mat = cfg["material"]
+    if mat.get("model", "rve") == "rve" or (mat.get("model") == "ldpm_elastic" and "tangent" not in mat):
+        spec = _rve_spec(mat)
+        return {"rve": spec.seed, "realizations": spec.realizations}
+    return {}
 
 
 def read_history(path) -> dict:

@@ -4,9 +4,9 @@
 Owns the link between the material contract (``hcg_fe2.fe2.material``) and the periodic RVE
 solver (``hcg_fe2.rve.solver.PeriodicRVESolver``):
 
-* :class:`RVESpec` — what an RVE is: mix (fine-scale, or the coarse-grained mix of a CG
-  surrogate: same class), box length, facet material, seed, number of geometry realizations
-  and the RVE solver options;
+* :class:`~hcg_fe2.rve.spec.RVESpec` (in ``hcg_fe2.rve.spec``, parsed from ``[material.rve]``)
+  — what an RVE is: mix (fine-scale, or the coarse-grained mix of a CG surrogate: same class),
+  box length, facet material, seed, number of geometry realizations and the RVE solver options;
 * :class:`RVELibrary` — the geometry realizations of a spec and everything that depends only
   on the geometry: operators, elastic factorization and condensed elastic tangent
   ``C_el``, the linear map ``E → elastic facet tractions`` of the activation indicator. Built
@@ -27,76 +27,26 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from hcg_fe2.errors import InputError, require_positive
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial, FacetStressIndicator
 from hcg_fe2.fe2.analytic_materials import LDPMHomogenizedElastic
-from hcg_fe2.fe2.material import GaussPointMaterial, point_seed
+from hcg_fe2.fe2.material import GaussPointMaterial
 from hcg_fe2.geometry.periodic import generate_periodic_rve
 from hcg_fe2.ldpm.facet_law import facet_damage
 from hcg_fe2.ldpm.material import TENSILE_LENGTH_GUARD
 from hcg_fe2.rve.operators import RVEOperators
 from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
+from hcg_fe2.rve.spec import RVESpec
 
 log = logging.getLogger(__name__)
 
-__all__ = ["RVESpec", "RVELibrary", "RVEMaterial", "homogenized_elastic", "homogenized_elastic_material",
-           "make_rve_material", "realization_seed"]
+__all__ = ["RVELibrary", "RVEMaterial", "homogenized_elastic", "homogenized_elastic_material",
+           "make_rve_material"]
 
 _GEOMETRY_CACHE: dict = {}
-
-
-def realization_seed(seed: int, j: int) -> int:
-    """Geometry seed of realization j of a pool (``SeedSequence(seed, spawn_key=(j, 1))``)."""
-    ss = np.random.SeedSequence(int(seed), spawn_key=(int(j), 1))
-    return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
-
-
-@dataclass(frozen=True)
-class RVESpec:
-    """Definition of the RVEs of an FE² run.
-
-    Attributes:
-        mix: ``MixDesign`` (fine-scale or coarse-grained).
-        material: ``FacetMaterial`` of the facets.
-        box_length: cube edge L, mm (≥ 4 da).
-        seed: run seed (≥ 0).
-        realizations: 1 (one shared geometry), K > 1 (a pool) or ``"per_point"``.
-        solver: options of ``PeriodicRVESolver`` ({name: value}, see ``SolverOptions``).
-    """
-
-    mix: object
-    material: object
-    box_length: float = 50.0
-    seed: int = 0
-    realizations: object = 1
-    solver: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        require_positive("rve.box_length", self.box_length, "mm")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise InputError(f"rve.seed = {self.seed!r} must be an integer >= 0")
-        r = self.realizations
-        if r != "per_point" and (isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1):
-            raise InputError(f"rve.realizations = {r!r} must be an integer >= 1 or 'per_point'")
-        SolverOptions.from_dict(dict(self.solver))  # validates
-
-    def geometry_key(self, global_cell: int):
-        """(geometry seed) of the RVE at a global cell."""
-        if self.realizations == "per_point":
-            return point_seed(self.seed, global_cell)
-        if self.realizations == 1:
-            return int(self.seed)
-        return realization_seed(self.seed, point_seed(self.seed, global_cell) % int(self.realizations))
-
-    def describe(self) -> dict:
-        return {"mix": self.mix.to_dict() if hasattr(self.mix, "to_dict") else str(self.mix),
-                "material": self.material.to_dict() if hasattr(self.material, "to_dict") else str(self.material),
-                "box_length_mm": float(self.box_length), "seed": int(self.seed),
-                "realizations": self.realizations, "solver": dict(self.solver)}
 
 
 @dataclass

@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: MIT
 """``hcg-fe2 rve CONFIG.toml --outdir DIR``: a periodic-RVE loading path as a user runs it.
 
-Owns the TOML schema of RVE runs (documented in README.md, "Periodic RVE runs"), the run
-(geometry → solver → path) and its outputs: ``history.csv`` (all six strain and stress
+Owns the TOML schema of RVE runs (docs/configuration.md, "Periodic RVE runs"; ``[rve]`` is an
+RVE table, ``hcg_fe2.rve.spec``), the run (geometry → solver → path, one increment per lifecycle
+step of ``hcg_fe2.io.lifecycle``) and its outputs: ``history.csv`` (all six strain and stress
 components per converged increment, iterations, status), ``run.json`` (resolved config,
 versions, seed, RVE summary, elastic constants, wall time, Newton convergence rates, outcome)
 and ``stress_strain.png``. Files are replaced atomically. The CLI hook is :func:`add_cli`
@@ -21,28 +22,29 @@ from pathlib import Path
 
 import numpy as np
 
-from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY, Gone
 from hcg_fe2.errors import InputError, RunError
-from hcg_fe2.geometry.mix import mix_from_config
-from hcg_fe2.geometry.periodic import generate_periodic_rve, min_box_length
-from hcg_fe2.io.results import (prepare_run_folder, read_history_csv, save_figure, versions, write_history_csv,
-                                write_json)
-from hcg_fe2.ldpm.material import material_from_config
+from hcg_fe2.geometry.periodic import generate_periodic_rve
+from hcg_fe2.io.lifecycle import (History, prepare_run_folder, Progress, resolve_config as _resolve, RunLifecycle,
+                                  RunOutcome)
+from hcg_fe2.io.results import read_history_csv, save_figure
 from hcg_fe2.rve import mixed
 from hcg_fe2.rve.mixed import run_path
 from hcg_fe2.rve.operators import RVEOperators
-from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
+from hcg_fe2.rve.solver import PeriodicRVESolver
+from hcg_fe2.rve.spec import RVESpec
 
 log = logging.getLogger(__name__)
 
 SCHEMA = {
     "title": ANY,
-    "rve": {"mix": ANY, "box_length": ANY, "seed": ANY},
-    "material": ANY,     # preset + FacetMaterial fields, checked by FacetMaterial
+    "rve": ANY,          # the RVE table, checked by RVESpec.from_table
+    "material": Gone("[material] is gone from RVE runs: give the facet material as rve.material "
+                     "(a preset name or a table like [material])"),
+    "solver": Gone("[solver] is gone from RVE runs: give the RVE solver options as rve.solver (a table)"),
     "path": {"type": ANY, "axis": ANY, "increments": ANY, "max_strain": ANY, "max_pressure": ANY,
              "confinement": ANY, "max_axial_strain": ANY, "increments_hydrostatic": ANY,
              "stop_after_peak": ANY, "max_cuts": ANY},
-    "solver": ANY,       # SolverOptions fields, checked by SolverOptions.from_dict
     "output": {"plot": ANY, "progress_every": ANY},
 }
 
@@ -78,43 +80,26 @@ class RVERunSummary:
 
 def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
     """Load, override and validate an RVE run configuration (no heavy work)."""
-    cfg = load_toml(path) if config is None else config
-    cfg = apply_overrides(cfg, overrides)
-    check_schema(cfg, SCHEMA)
-    for key in ("rve", "material", "path"):
-        if key not in cfg:
-            raise InputError(f"missing [{key}] in the RVE configuration")
-    rve = cfg["rve"]
-    if "box_length" not in rve:
-        raise InputError("missing rve.box_length (mm)")
-    _mix(cfg)
-    box = float(rve["box_length"])
+    return _resolve(path, overrides, config, schema=SCHEMA, validate=_validate)
 
-    if not box >= min_box_length(_mix(cfg)):
-        raise InputError(f"rve.box_length = {rve['box_length']!r} mm must be ≥ 4·da = {min_box_length(_mix(cfg)):g} mm")
-    seed = rve.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"rve.seed = {seed!r} must be an integer >= 0")
-    _material(cfg)
-    _options(cfg)
+
+def _validate(cfg: dict) -> None:
+    """Values of a schema-checked RVE run configuration (InputError naming the entry); fills defaults."""
+    if "rve" not in cfg:
+        raise InputError("missing [rve] in the RVE configuration")
+    rve_spec(cfg)  # the RVE table's keys first (unknown keys before missing tables)
+    if "path" not in cfg:
+        raise InputError("missing [path] in the RVE configuration")
     build_path(cfg["path"])
     out = cfg.setdefault("output", {})
     pe = out.get("progress_every", 10)
     if isinstance(pe, bool) or not isinstance(pe, int) or pe < 0:
         raise InputError(f"output.progress_every = {pe!r} must be an integer >= 0")
-    return cfg
 
 
-def _mix(cfg):
-    return mix_from_config(cfg["rve"].get("mix", "benchmark"))
-
-
-def _material(cfg):
-    return material_from_config(cfg["material"])
-
-
-def _options(cfg):
-    return SolverOptions.from_dict(dict(cfg.get("solver", {})))
+def rve_spec(cfg: dict) -> RVESpec:
+    """The RVE of the ``[rve]`` table (the RVE table style of every command)."""
+    return RVESpec.from_table(cfg["rve"], "rve", keys=("seed",))
 
 
 def build_path(p: dict):
@@ -164,14 +149,18 @@ def elastic_constants(c) -> dict:
 
 
 def run(cfg: dict, outdir) -> RVERunSummary:
-    """Run a validated configuration; writes history.csv, run.json, stress_strain.png."""
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    t_wall = time.perf_counter()
-    mix, material, options = _mix(cfg), _material(cfg), _options(cfg)
+    """Run a validated configuration; writes history.csv, run.json, stress_strain.png.
+
+    The path is one call of :func:`~hcg_fe2.rve.mixed.run_path`; every converged increment
+    goes to the lifecycle (history row, progress line). No checkpoints: an RVE path is short.
+    """
+    lc = RunLifecycle("rve", cfg, outdir, history=History(history_columns(), HISTORY_COMMENT))
+    outdir = lc.outdir
+    t_wall = lc.t_start
+    spec = rve_spec(cfg)
+    material, options, seed = spec.material, spec.solver_options(), int(spec.seed)
     path = build_path(cfg["path"])
-    seed = int(cfg["rve"].get("seed", 0))
-    geometry = generate_periodic_rve(mix, float(cfg["rve"]["box_length"]), seed)
+    geometry = generate_periodic_rve(spec.mix, spec.box_length, seed)
     t_geo = time.perf_counter()
     ops = RVEOperators(geometry)
     solver = PeriodicRVESolver(ops, material, options)
@@ -180,25 +169,25 @@ def run(cfg: dict, outdir) -> RVERunSummary:
     log.info("RVE L = %g mm, seed %d: %d particles, %d facets; elastic E = %.0f MPa, ν = %.3f (setup %.1f s)",
              geometry.box_length, seed, geometry.n_particles, geometry.n_facets, el["young_modulus_MPa"],
              el["poisson_ratio"], t_setup - t_wall)
-    every = int(cfg.get("output", {}).get("progress_every", 10))
+    lc.progress = Progress(path.increments, int(cfg.get("output", {}).get("progress_every", 10)), "increment")
     mon = path.monitor
+    name = STRAIN_COLUMNS[mon][4:]
 
-    def progress(rec):
-        if every and rec.increment % every == 0:
-            log.info("increment %d (%s, λ = %.3f): ε_%s = %.4e, σ_%s = %.4g MPa, %d iterations%s", rec.increment,
-                     rec.phase, rec.lam, STRAIN_COLUMNS[mon][4:], rec.strain[mon], STRAIN_COLUMNS[mon][4:],
-                     rec.stress[mon], rec.rve_iterations, " (approximate)" if rec.approximate else "")
+    def increment_done(rec):
+        lc.step_done(rec.increment, history_row(rec), text=lambda: (
+            f"{rec.phase}, λ = {rec.lam:.3f}: ε_{name} = {rec.strain[mon]:.4e}, σ_{name} = {rec.stress[mon]:.4g} MPa, "
+            f"{rec.rve_iterations} iterations" + (" (approximate)" if rec.approximate else "")))
 
     p = cfg["path"]
     result = run_path(solver, path, max_cuts=int(p.get("max_cuts", 4)), stop_after_peak=p.get("stop_after_peak"),
-                      callback=progress)
+                      callback=increment_done)
     wall = time.perf_counter() - t_wall
     if not result.records:
         raise RunError(f"no increment of the {path.name} path converged ({result.reason}); try more "
-                       "path.increments, a larger path.max_cuts or other [solver] options")
+                       "path.increments, a larger path.max_cuts or other rve.solver options")
     if not result.completed:
         log.warning("path stopped: %s", result.reason)
-    write_history(outdir / "history.csv", result)
+    lc.write_history(None if result.completed else f"stopped: {result.reason}")
     peak = max((abs(float(r.stress[mon])) for r in result.records), default=0.0)
     info = {
         "config": cfg, "seed": seed,
@@ -214,11 +203,12 @@ def run(cfg: dict, outdir) -> RVERunSummary:
         "convergence": [{"increment": r.increment, "iterations": r.rve_iterations, "corrections": r.corrections,
                          "residuals": r.residuals, "rates": r.rates, "approximate": r.approximate}
                         for r in result.records],
-        "wall_time_s": wall, "geometry_time_s": t_geo - t_wall, "setup_time_s": t_setup - t_geo,
+        "geometry_time_s": t_geo - t_wall, "setup_time_s": t_setup - t_geo,
         "solver_stats": dict(solver.stats),
-        "versions": versions(),
     }
-    write_json(outdir / "run.json", info)
+    outcome = RunOutcome("completed" if result.completed else "stopped", "" if result.completed else result.reason,
+                         len(result.records))
+    lc.write_run_json(info, outcome=outcome, seeds={"rve": seed}, wall_time=wall)
     if cfg.get("output", {}).get("plot", True) and result.records:
         plot(outdir / "stress_strain.png", result, cfg.get("title", f"periodic RVE: {path.name}"))
     return RVERunSummary(outdir=outdir, increments=len(result.records), completed=result.completed,
@@ -232,16 +222,17 @@ def history_columns() -> list:
                "skew_ratio", "dissipated_energy_MPa", "wall_time_s", "status"])
 
 
-def write_history(path, result) -> None:
-    """history.csv of a :class:`~hcg_fe2.rve.mixed.PathResult` (tensor components)."""
-    rows = [[r.increment, r.phase, f"{r.lam:.9g}"] + list(r.strain * _TENSOR) + list(r.stress * _TENSOR)
+HISTORY_COMMENT = ("hcg_fe2 periodic RVE history; strains and stresses are tensor components (eps_23 = "
+                   "E_Mandel_23/sqrt(2)), MPa; dissipated energy per unit volume, MPa; status of each "
+                   "converged increment ('approximate': accepted at a stagnating residual, see run.json)")
+
+
+def history_row(r) -> list:
+    """The history.csv row of a :class:`~hcg_fe2.rve.mixed.PathRecord` (tensor components)."""
+    return ([r.increment, r.phase, f"{r.lam:.9g}"] + list(r.strain * _TENSOR) + list(r.stress * _TENSOR)
             + [r.rve_iterations, r.factorizations, r.substeps, r.path_cuts, int(r.approximate),
                r.held_facets, f"{r.skew_ratio:.3e}", f"{r.dissipated_energy:.9e}", f"{r.wall_time:.4f}",
-               "approximate" if r.approximate else "converged"] for r in result.records]
-    write_history_csv(path, "hcg_fe2 periodic RVE history; strains and stresses are tensor components (eps_23 = "
-                      "E_Mandel_23/sqrt(2)), MPa; dissipated energy per unit volume, MPa; status of each "
-                      "converged increment ('approximate': accepted at a stagnating residual, see run.json)",
-                      history_columns(), rows, None if result.completed else f"stopped: {result.reason}")
+               "approximate" if r.approximate else "converged"])
 
 
 def read_history(path) -> dict:
