@@ -175,8 +175,9 @@ def run(cfg: dict, outdir) -> RVERunSummary:
 
     def increment_done(rec):
         lc.step_done(rec.increment, history_row(rec), text=lambda: (
-            f"{rec.phase}, λ = {rec.lam:.3f}: ε_{name} = {rec.strain[mon]:.4e}, σ_{name} = {rec.stress[mon]:.4g} MPa, "
-            f"{rec.rve_iterations} iterations" + (" (approximate)" if rec.approximate else "")))
+            f"{rec.phase}, λ = {rec.lam:.3f}: ε_{name} = {rec.strain[mon]:.4e}, "
+            f"σ_{name} = {rec.stress[mon]:.4g} MPa, {rec.rve_iterations} iterations"
+            + (" (approximate)" if rec.approximate else "")))
 
     p = cfg["path"]
     result = run_path(solver, path, max_cuts=int(p.get("max_cuts", 4)), stop_after_peak=p.get("stop_after_peak"),
@@ -190,7 +191,7 @@ def run(cfg: dict, outdir) -> RVERunSummary:
     lc.write_history(None if result.completed else f"stopped: {result.reason}")
     peak = max((abs(float(r.stress[mon])) for r in result.records), default=0.0)
     info = {
-        "config": cfg, "seed": seed,
+        "seed": seed,
         "rve": {**geometry.summary(), "n_dofs": ops.n_dofs, "fixed_node": ops.fixed_node},
         "material": material.to_dict(), "solver_options": vars(options),
         "elastic": {**el, "tangent_mandel_MPa": solver.elastic_tangent.tolist(),
