@@ -49,8 +49,8 @@ def study_config(a) -> dict:
                      "increments": a.increments, "stop_after_peak": 0.7})
     cfg = {"title": f"HCG calibration, {a.mix}, n = {a.n:g}, L = {box:g} mm",
            "coarse_graining_factor": float(a.n),
-           "fine": {"mix": a.mix, "material": {"preset": a.material or a.mix}},
-           "rve": {"box_length": float(box), "fs_seeds": list(a.fs_seeds), "cg_seeds": list(a.cg_seeds)},
+           "rve": {"mix": a.mix, "material": {"preset": a.material or a.mix}, "box_length": float(box),
+                   "seeds": list(a.fs_seeds), "cg_seeds": list(a.cg_seeds)},
            "history": hist, "parameters": {"names": list(a.parameters)},
            "optimizer": {"max_evaluations": a.max_evaluations}}
     if a.targets:

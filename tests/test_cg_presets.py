@@ -37,8 +37,9 @@ def fake_run(folder: Path, mix="C30", n=2.5, box=250.0, status=2, identified=IDE
     fine = get_material(mix)
     cg = fine.replace(**identified)
     coarse = get_mix(mix).coarsened(n)
-    info = {"config": {"title": "test", "coarse_graining_factor": n, "fine": {"mix": mix, "material": {"preset": mix}},
-                       "rve": {"box_length": box, "fs_seeds": [1, 2], "cg_seeds": [11, 12, 13]},
+    info = {"config": {"title": "test", "coarse_graining_factor": n,
+                       "rve": {"mix": mix, "material": {"preset": mix}, "box_length": box, "seeds": [1, 2],
+                               "cg_seeds": [11, 12, 13]},
                        "history": [{"type": "uniaxial_tension", "max_strain": 4.5e-4, "increments": 30}]},
             "parameters": dict(identified), "fine_parameters": {p: getattr(fine, p) for p in identified},
             "objective": 1e-3, "initial_objective": 0.2,
@@ -157,8 +158,9 @@ def test_rve_config_refuses_wrong_coarsening_factor(preset_dir):
     from hcg_fe2.rve.run import resolve_config
 
     base = CONFIGS / "rve_uniaxial_tension.toml"
-    good = ["material.preset='C30-CG2.5'", "rve.mix={preset='C30', coarse_graining_factor=2.5}", "rve.box_length=250.0"]
-    assert resolve_config(base, good)["material"]["preset"] == "C30-CG2.5"
+    good = ["rve.material={preset='C30-CG2.5'}", "rve.mix={preset='C30', coarse_graining_factor=2.5}",
+            "rve.box_length=250.0"]
+    assert resolve_config(base, good)["rve"]["material"]["preset"] == "C30-CG2.5"
     with pytest.raises(InputError, match=r"'C30-CG2.5'.*n = 2.5: d0 = 25 mm, da = 50 mm.*mix C30-CG5 \(d0 = 50 mm"):
         resolve_config(base, good[:1] + ["rve.mix={preset='C30', coarse_graining_factor=5.0}", "rve.box_length=500.0"])
 
@@ -168,7 +170,7 @@ def test_fe2_and_discrete_configs_refuse_wrong_mix(preset_dir):
     from hcg_fe2.fe2.run import resolve_config as fe2_config
 
     fe2 = CONFIGS / "fe2_prism_tension.toml"
-    good = ["material.rve.facet={preset='C30-CG2.5'}", "material.rve.mix={preset='C30', coarse_graining_factor=2.5}"]
+    good = ["material.rve.material={preset='C30-CG2.5'}", "material.rve.mix={preset='C30', coarse_graining_factor=2.5}"]
     fe2_config(fe2, good)
     with pytest.raises(InputError, match="'C30-CG2.5'.*mix C30-CG2 "):
         fe2_config(fe2, good[:1] + ["material.rve.mix={preset='C30', coarse_graining_factor=2.0}"])

@@ -1,61 +1,67 @@
 # SPDX-License-Identifier: MIT
 """``hcg-fe2 cg-calibrate CONFIG.toml --outdir DIR``: an HCG calibration as a user runs it.
 
-Owns the TOML schema of calibrations (README, "Coarse-graining calibration"), the run and its
-outputs, all written atomically:
+Owns the TOML schema of calibrations (docs/configuration.md, "Coarse-graining calibration"; the
+fine-scale RVE is an RVE table, ``hcg_fe2.rve.spec``), the run and its outputs, all written
+atomically through the run lifecycle (``hcg_fe2.io.lifecycle``):
 
 * ``targets.h5`` — the FS target responses (reused by a later run with ``[output] targets``);
 * ``calibration.json`` — resolved config, identified parameters, objective at the start and
   the optimum, every evaluation (parameters, Φ, wall time), seeds, versions, wall time;
-* ``evaluations.csv`` — the same evaluations as a table;
+* ``evaluations.csv`` — the same evaluations as a table (the run history, rewritten after
+  every evaluation);
+* ``run.json`` — the lifecycle's record: command, status, seeds, wall time, versions;
 * ``cg_material.toml`` — the identified CG facet material as a ``[material]`` table that a
-  discrete, RVE or FE² config can include (``preset`` + the identified fields);
+  discrete config can include (``preset`` + the identified fields; in an RVE table of an RVE
+  or FE² config the same fields go into ``material = {...}``);
 * ``fit.png`` — FS targets vs CG responses at the start and at the optimum, per history.
 """
 from __future__ import annotations
 
 import logging
-import time
 from pathlib import Path
 
 import numpy as np
 
 from hcg_fe2.cg.calibration import (calibrate, CalibrationSetup, characteristic_length_bound, compute_targets,
                                     DEFAULT_PARAMETERS, History, Targets)
-from hcg_fe2.config import add_run_command, ANY, apply_overrides, check_schema, load_toml
+from hcg_fe2.config import add_run_command, ANY, Gone
 from hcg_fe2.errors import InputError
-from hcg_fe2.geometry.mix import mix_from_config
 from hcg_fe2.io.atomic import atomic_write_text
-from hcg_fe2.io.results import prepare_run_folder, save_figure, versions, write_history_csv, write_json
-from hcg_fe2.ldpm.material import material_from_config
-from hcg_fe2.rve.solver import SolverOptions
+from hcg_fe2.io.lifecycle import (History as RunHistory, prepare_run_folder, Progress, resolve_config as _resolve,
+                                  RunLifecycle, RunOutcome)
+from hcg_fe2.io.results import save_figure, versions, write_json
+from hcg_fe2.rve.spec import RVESpec
 
 log = logging.getLogger(__name__)
 
 SCHEMA = {
     "title": ANY,
-    "fine": {"mix": ANY, "material": ANY},
     "coarse_graining_factor": ANY,
-    "rve": {"box_length": ANY, "fs_seeds": ANY, "cg_seeds": ANY},
+    # the RVE table (fine-scale mix, material, seeds; solver of FS and CG RVEs) + cg_seeds,
+    # checked by RVESpec.from_table
+    "rve": ANY,
     "history": [{"type": ANY, "max_strain": ANY, "increments": ANY, "weight": ANY, "stop_after_peak": ANY}],
     "parameters": {"names": ANY, "bounds": ANY, "initial": ANY},
-    "solver": ANY,
     "optimizer": {"max_evaluations": ANY, "diff_step": ANY, "parameter_tolerance": ANY},
     "output": {"targets": ANY},
+    "fine": Gone("[fine] is gone: put mix and material in [rve] (rve.mix, rve.material)"),
+    "solver": Gone("[solver] is gone from cg-calibrate: give the RVE solver options as rve.solver (a table)"),
 }
+#: Default seeds of the FS (``rve.seeds``) and CG (``rve.cg_seeds``) realizations.
+DEFAULT_FS_SEEDS, DEFAULT_CG_SEEDS = (1, 2), (11, 12, 13)
 
 
 def build_setup(cfg: dict):
     """The :class:`~hcg_fe2.cg.calibration.CalibrationSetup` of a configuration (validated)."""
-    for key in ("fine", "coarse_graining_factor", "rve", "history"):
+    for key in ("coarse_graining_factor", "rve", "history"):
         if key not in cfg:
             raise InputError(f"missing {key!r} in the calibration configuration")
-    fine = cfg["fine"]
-    mix = mix_from_config(fine.get("mix", "benchmark"))
-    material = material_from_config(fine.get("material", {"preset": "A"}))
-    rve = cfg["rve"]
-    if "box_length" not in rve:
-        raise InputError("missing rve.box_length (mm)")
+    spec = RVESpec.from_table(cfg["rve"], "rve", keys=("seeds",), extra=("cg_seeds",))
+    cg_seeds = cfg["rve"].get("cg_seeds", DEFAULT_CG_SEEDS)
+    if not isinstance(cg_seeds, (list, tuple)) or not cg_seeds or \
+            not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in cg_seeds):
+        raise InputError(f"rve.cg_seeds = {cg_seeds!r} must be a non-empty list of integers >= 0")
     histories = []
     for i, h in enumerate(cfg["history"]):
         if "type" not in h:
@@ -66,17 +72,12 @@ def build_setup(cfg: dict):
     for k, v in bounds.items():
         if len(v) != 2:
             raise InputError(f"parameters.bounds.{k} must be [low, high]")
-    seeds = {}
-    for key, default in (("fs_seeds", (1, 2)), ("cg_seeds", (11, 12, 13))):
-        s = rve.get(key, default)
-        if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in s):
-            raise InputError(f"rve.{key} = {s!r} must be a list of integers >= 0")
-        seeds[key] = tuple(s)
-    return CalibrationSetup(fine_mix=mix, fine_material=material,
+    return CalibrationSetup(fine_mix=spec.mix, fine_material=spec.material,
                             coarse_graining_factor=float(cfg["coarse_graining_factor"]),
-                            box_length=float(rve["box_length"]), histories=histories, **seeds,
+                            box_length=spec.box_length, histories=histories,
+                            fs_seeds=spec.seeds or DEFAULT_FS_SEEDS, cg_seeds=tuple(cg_seeds),
                             parameters=tuple(params.get("names", DEFAULT_PARAMETERS)), bounds=bounds,
-                            initial=dict(params.get("initial", {})), solver_options=dict(cfg.get("solver", {})),
+                            initial=dict(params.get("initial", {})), solver_options=dict(spec.solver),
                             **_optimizer(cfg.get("optimizer", {})))
 
 
@@ -95,21 +96,27 @@ def _optimizer(o: dict) -> dict:
 
 def resolve_config(path=None, overrides=None, config: dict | None = None) -> dict:
     """Load, override and validate a calibration configuration (no heavy work)."""
-    cfg = load_toml(path) if config is None else config
-    cfg = apply_overrides(cfg, overrides)
-    check_schema(cfg, SCHEMA)
+    return _resolve(path, overrides, config, schema=SCHEMA, validate=_validate)
+
+
+def _validate(cfg: dict) -> None:
     build_setup(cfg)
-    if "solver" in cfg:
-        SolverOptions.from_dict(dict(cfg["solver"]))
-    return cfg
 
 
 def run(cfg: dict, outdir):
-    """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`."""
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    """Run a validated calibration; returns the :class:`~hcg_fe2.cg.calibration.CalibrationResult`.
+
+    One lifecycle step is one objective evaluation: a row of ``evaluations.csv`` (rewritten
+    after every evaluation) and a progress line. No checkpoints (the FS targets are the
+    expensive part and are reused through ``[output] targets``).
+    """
     setup = build_setup(cfg)
+    lc = RunLifecycle("cg-calibrate", cfg, outdir,
+                      history=RunHistory(["evaluation"] + list(setup.parameters) + ["objective", "wall_time_s"],
+                                      "hcg_fe2 HCG calibration: one row per objective evaluation; parameters in mm, "
+                                      "MPa; objective Φ dimensionless", filename="evaluations.csv"),
+                      progress=Progress(setup.max_evaluations, 1, "evaluation"))
+    outdir = lc.outdir
     target_file = cfg.get("output", {}).get("targets")
     targets = None
     if target_file and Path(target_file).is_file():
@@ -121,7 +128,13 @@ def run(cfg: dict, outdir):
     targets.save(outdir / "targets.h5")
     if target_file and not Path(target_file).is_file():
         targets.save(target_file)
-    result = calibrate(setup, targets)
+
+    def evaluation_done(k, e):
+        lc.step_done(k, [k] + e["x"] + [e["objective"], e["wall_time_s"]], text=lambda: (
+            ", ".join(f"{p} = {v:.5g}" for p, v in zip(setup.parameters, e["x"])) + f" → Φ = {e['objective']:.4e}"))
+        lc.write_history()
+
+    result = calibrate(setup, targets, on_evaluation=evaluation_done)
     info = {"config": cfg, "parameters": result.parameters,
             "fine_parameters": {p: float(getattr(setup.fine_material, p)) for p in setup.parameters},
             "objective": result.objective, "initial_objective": result.initial_objective,
@@ -134,12 +147,17 @@ def run(cfg: dict, outdir):
                          "characteristic_length_lower_bound_mm": characteristic_length_bound(t, setup.box_length)
                          if h.type == "uniaxial_tension" else None}
                         for h, t in zip(targets.histories, targets.responses)],
-            "wall_time_s": time.perf_counter() - t0, "versions": versions()}
+            "wall_time_s": lc.wall_time, "versions": versions()}
     write_json(outdir / "calibration.json", info)
-    write_history_csv(outdir / "evaluations.csv", "hcg_fe2 HCG calibration: one row per objective evaluation; "
-                      "parameters in mm, MPa; objective Φ dimensionless",
-                      ["evaluation"] + list(setup.parameters) + ["objective", "wall_time_s"],
-                      [[i + 1] + e["x"] + [e["objective"], e["wall_time_s"]] for i, e in enumerate(result.iterations)])
+    lc.write_history()
+    ok = result.optimizer_status > 0
+    lc.write_run_json({"parameters": result.parameters, "objective": result.objective,
+                       "initial_objective": result.initial_objective, "evaluations": len(result.iterations),
+                       "optimizer": info["optimizer"], "outputs": ["calibration.json", "evaluations.csv",
+                                                                   "cg_material.toml", "targets.h5", "fit.png"]},
+                      outcome=RunOutcome("completed" if ok else "stopped", "" if ok else result.optimizer_message,
+                                         len(result.iterations)),
+                      seeds={"fs": list(setup.fs_seeds), "cg": list(setup.cg_seeds)}, wall_time=info["wall_time_s"])
     _write_material_toml(outdir / "cg_material.toml", setup, result)
     _plot_fit(outdir / "fit.png", setup, targets, result.start_responses, result.cg_responses, cfg.get("title", "HCG calibration"))
     return result
