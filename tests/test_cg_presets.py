@@ -170,10 +170,11 @@ def test_fe2_and_discrete_configs_refuse_wrong_mix(preset_dir):
     from hcg_fe2.fe2.run import resolve_config as fe2_config
 
     fe2 = CONFIGS / "fe2_prism_tension.toml"
-    good = ["material.rve.material={preset='C30-CG2.5'}", "material.rve.mix={preset='C30', coarse_graining_factor=2.5}"]
+    good = ["material.rve.material={preset='C30-CG2.5'}", "material.rve.mix={preset='C30', coarse_graining_factor=2.5}",
+            "material.rve.box_length=250.0"]
     fe2_config(fe2, good)
     with pytest.raises(InputError, match="'C30-CG2.5'.*mix C30-CG2 "):
-        fe2_config(fe2, good[:1] + ["material.rve.mix={preset='C30', coarse_graining_factor=2.0}"])
+        fe2_config(fe2, [good[0], "material.rve.mix={preset='C30', coarse_graining_factor=2.0}", good[2]])
     beam = CONFIGS / "deep_beam_B10_cg.toml"
     discrete_config(beam, ["material.preset='C30-CG2.5'"])               # mix C30, n = 2.5 in the file
     with pytest.raises(InputError, match="'C30-CG2.5'.*mix C30-CG5 "):
