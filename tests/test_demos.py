@@ -20,7 +20,7 @@ import pytest
 
 from hcg_fe2.discrete.run import read_history as read_discrete_history
 from hcg_fe2.fe2.run import read_history as read_fe2_history
-from hcg_fe2.ldpm.material import get_material
+from hcg_fe2.ldpm.material import FacetMaterial, get_material
 
 ROOT = Path(__file__).resolve().parents[1]
 SET_A = get_material("A")
@@ -99,11 +99,35 @@ def check_deep_beam(out: Path) -> None:
     assert (out / "load_deflection.png").stat().st_size > 0
 
 
+def check_cg_verification(out: Path) -> None:
+    """CG cylinder (C30, n = 2.5) to ε ≈ 6e-4 between two rigid plates: the plates carry the same
+    load (quasi-static, 1 %), kinetic/internal energy stays below 1 % after the ramp, the energy
+    balance holds (1e-3), and the elastic slope of nominal stress vs strain lies in 0.80–1.00 of
+    the macroscopic modulus E = E0(2 + 3α)/(4 + α) of the run's material: E is the affine
+    (uniform-strain) estimate, an upper bound for the random assembly, which relaxes below it
+    (the periodic FE² RVE gives ≈ 0.90 E); this 60-particle specimen, loaded through 15 plate
+    contact nodes, is softer still."""
+    s = json.loads((out / "summary.json").read_text())
+    (name, r), = s["tests"]["cylinder"]["runs"].items()
+    info = json.loads((out / name / "run.json").read_text())
+    e_mod = FacetMaterial.from_dict(info["material"]).macroscopic_young_modulus
+    print(f"CG cylinder: elastic slope {r['elastic_slope_MPa']:.0f} MPa = {r['elastic_slope_MPa'] / e_mod:.3f} E "
+          f"(E = {e_mod:.0f}), plate balance {r['support_balance_final']:.2e}, kinetic/internal ≤ "
+          f"{r['kinetic_to_internal_max_after_ramp']:.2e}, energy error {r['final_energy_error']:.2e}")
+    assert r["finished"] and s["quick"] is True
+    assert abs(r["support_balance_final"]) < 0.01
+    assert r["kinetic_to_internal_max_after_ramp"] < 0.01
+    assert r["final_energy_error"] < 1e-3
+    assert 0.80 <= r["elastic_slope_MPa"] / e_mod <= 1.00
+    assert (out / "cylinder.png").stat().st_size > 0
+
+
 CASES = {
     "geometry": DemoCase("demo_geometry.py", check_geometry),
     "fe2_prism": DemoCase("demo_fe2_prism.py", check_fe2_prism),
     "discrete_benchmarks": DemoCase("demo_discrete_benchmarks.py", check_discrete_benchmarks),
     "deep_beam": DemoCase("demo_deep_beam.py", check_deep_beam),
+    "cg_verification": DemoCase("demo_cg_verification.py", check_cg_verification),
 }
 
 
