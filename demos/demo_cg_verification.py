@@ -207,13 +207,16 @@ def plot_test(out: Path, test: str, folders: dict, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    styles = {"fs": dict(color="tab:blue"), "cg": dict(color="tab:red", ls="--")}
+    colours = {"fs": ("tab:blue", "tab:cyan", "navy"), "cg": ("tab:red", "tab:orange", "darkred")}
+    count = {"fs": 0, "cg": 0}
     for (model, seed), folder in folders.items():
+        style = dict(color=colours[model][count[model] % 3], ls="-" if model == "fs" else "--")
+        count[model] += 1
         h = read_history(folder / "history.csv")
         if len(h.get("time_s", [])):
             x, y = curve(test, h)
             ax.plot(x * (1e3 if test == "cylinder" else 1.0), y, label=f"{model.upper()} seed {seed}",
-                    **styles[model])
+                    **style)
     if test == "cylinder":
         ax.set_xlabel("nominal strain −u/H (‰)")
         ax.set_ylabel("nominal stress −F/A (MPa)")
