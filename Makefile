@@ -12,5 +12,7 @@ bench: setup
 	.venv/bin/python benchmarks/bench_geometry.py
 	.venv/bin/python benchmarks/bench_discrete.py
 	.venv/bin/python benchmarks/bench_rve.py
+	.venv/bin/python benchmarks/bench_rve_large.py --mix C30 --box 250 --increments 12 --max-strain 1.8e-4
+	.venv/bin/python benchmarks/bench_rve_memory.py
 	.venv/bin/python benchmarks/bench_reinforcement.py
 	mpirun --allow-run-as-root --oversubscribe -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2.py
