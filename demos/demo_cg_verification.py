@@ -35,7 +35,6 @@ import argparse
 import json
 import math
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -100,14 +99,10 @@ def cg_material(mix: str, n: float, option: str | None) -> tuple[dict | str, str
             get_material(mix)  # the FS preset must exist
             return {"preset": mix}, f"{mix} (FS preset, fallback)", warning
     if option.endswith(".toml"):
-        path = Path(option)
-        if not path.is_file():
-            raise InputError(f"--cg-material = {option!r} does not exist")
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = load_toml(option)     # InputError naming the file if it is missing or not TOML
         table = data.get("material", data)
         material_from_config(table)  # validates
-        return table, str(path), None
+        return table, option, None
     material_from_config(option)  # raises InputError on an unknown preset
     return {"preset": option}, option, None
 
