@@ -12,12 +12,16 @@ Subcommands (docs/hcg_calibration.md, 'Coarse-grained material presets'):
              whose optimizer stopped on the evaluation cap).
 ``report``   table of the installed presets: parameters vs the FS ones, critical size, and the
              trend of each parameter with n per base mix.
+``critical-size``  the critical RVE size l_cr of a mix from the FS uniaxial tension response of one
+             small RVE (default L0 = 5·da), and whether a coarsening factor n is admissible
+             (5·n·da ≤ L < l_cr) or the largest one that is.
 
 Usage::
 
     .venv/bin/python benchmarks/cg_calibration_study.py run --mix C30 --n 2.5 --outdir results/cg_C30_n2.5
     .venv/bin/python benchmarks/cg_calibration_study.py install results/cg_C30_n2.5 --name C30-CG2.5
     .venv/bin/python benchmarks/cg_calibration_study.py report
+    .venv/bin/python benchmarks/cg_calibration_study.py critical-size --mix C30 --n 2.5 --increments 40 --max-strain 6e-4
 """
 from __future__ import annotations
 
@@ -26,7 +30,7 @@ import logging
 import sys
 from pathlib import Path
 
-from hcg_fe2.cg.calibration import coarse_graining_limit
+from hcg_fe2.cg.calibration import coarse_graining_limit, critical_size_estimate, History, rve_response
 from hcg_fe2.cg.presets import install_preset, preset_rows
 from hcg_fe2.cg.run import resolve_config, run
 from hcg_fe2.errors import InputError
@@ -60,8 +64,8 @@ def study_config(a) -> dict:
 
 def cmd_run(a) -> int:
     cfg = resolve_config(config=study_config(a))
-    fine_mix = mix_from_config(cfg["fine"]["mix"])
-    material = material_from_config(cfg["fine"]["material"])
+    fine_mix = mix_from_config(cfg["rve"]["mix"])
+    material = material_from_config(cfg["rve"]["material"])
     n, box = cfg["coarse_graining_factor"], cfg["rve"]["box_length"]
     guide = coarse_graining_limit(fine_mix, material, n)
     print(f"{cfg['title']}: FS mix {fine_mix.name} (d0 = {fine_mix.min_aggregate_diameter:g}, da = "
@@ -127,6 +131,23 @@ def cmd_report(a) -> int:
     return 0
 
 
+def cmd_critical_size(a) -> int:
+    mix = mix_from_config(a.mix)
+    material = material_from_config(a.material or a.mix)
+    box = a.box_length if a.box_length is not None else 5.0 * mix.max_aggregate_diameter
+    history = History("uniaxial_tension", a.max_strain, a.increments, stop_after_peak=0.3)
+    r = rve_response(mix, material, box, a.seed, history, {"compute_tangent": False})
+    print(f"{mix.name}, L0 = {box:g} mm, seed {a.seed}: {r.n} of {a.increments} increments"
+          + ("" if r.completed else f" (stopped: {r.reason[:120]})"))
+    est = critical_size_estimate(r, box)      # InputError if the path did not pass the peak
+    lim = coarse_graining_limit(mix, material, a.n, response=r, box_length=box)
+    print(f"peak σ̄11 {est.peak_stress:.3f} MPa; l_cr ≈ {est.length:.0f} mm from the steepest of {est.intervals} "
+          f"softening intervals (σ̄11 = {est.stress:.2f} MPa); largest admissible n = l_cr/(5·da) = {lim.max_factor:.2f}")
+    if a.n is not None:
+        print(f"n = {a.n:g}: " + ("admissible" if lim.admissible else f"NOT admissible: {lim.message}"))
+    return 0
+
+
 def main(argv=None) -> int:
     install_abort_handler()
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -158,6 +179,15 @@ def main(argv=None) -> int:
     p = sub.add_parser("report", help="table of the installed CG presets and the trend with n")
     p.add_argument("--dir", type=Path, help="also read presets from this folder")
     p.set_defaults(func=cmd_report)
+    c = sub.add_parser("critical-size", help="l_cr of a mix from one small FS RVE in tension; admissible n")
+    c.add_argument("--mix", default="C30")
+    c.add_argument("--material", help="FS material preset (default: the mix name)")
+    c.add_argument("--n", type=float, help="coarse-graining factor to check")
+    c.add_argument("--box-length", type=float, help="L0, mm (default 5·da)")
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--increments", type=int, default=40)
+    c.add_argument("--max-strain", type=float, default=6e-4)
+    c.set_defaults(func=cmd_critical_size)
     a = ap.parse_args(argv)
     try:
         return a.func(a)
