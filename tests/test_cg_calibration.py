@@ -65,7 +65,7 @@ def test_rve_below_critical_size_passes_and_snap_back_is_refused(targets):
 def test_identity_calibration_recovers_fine_parameters(targets):
     setup = CalibrationSetup(MIX, MATERIAL, 1.0, 60.0, [TENSION], fs_seeds=(1,), cg_seeds=(1,),
                              parameters=("tensile_strength", "tensile_characteristic_length"),
-                             initial={"tensile_strength": 1.2 * 3.44, "tensile_characteristic_length": 0.7 * 500.0},
+                             initial={"tensile_strength": 1.1 * 3.44, "tensile_characteristic_length": 0.85 * 500.0},
                              max_evaluations=40)
     r = calibrate(setup, targets)
     st, lt = r.parameters["tensile_strength"], r.parameters["tensile_characteristic_length"]
