@@ -35,7 +35,8 @@ from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LD
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
-from hcg_fe2.fe2.reinforcement import check_table, reinforced_factory
+from hcg_fe2.fe2.regularization import cell_sizes, check_regularization, length_scale_factors
+from hcg_fe2.fe2.reinforcement import check_table, owned_cell_vertices, reinforced_factory
 from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material
 from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.io.checkpoint import pickled, unpickled
@@ -54,7 +55,7 @@ SCHEMA = {
     "title": ANY,
     "mesh": {"shape": ANY, "size": ANY, "element_size": ANY},
     "material": {"model": ANY, "adaptive": ANY, "threshold": ANY, "E": ANY, "nu": ANY, "k0": ANY, "p": ANY,
-                 "tangent": ANY,
+                 "tangent": ANY, "regularization": ANY,
                  "rve": ANY},  # the RVE table, checked by RVESpec.from_table
     "bc": [{"surface": ANY, "ux": ANY, "uy": ANY, "uz": ANY}],
     "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
@@ -163,6 +164,9 @@ def _validate(cfg: dict) -> None:
         _rve_spec(mat)
     if model == "ldpm_elastic" and "tangent" in mat and np.asarray(mat["tangent"], float).shape != (6, 6):
         raise InputError("material.tangent must be a 6 × 6 array (Mandel, MPa)")
+    reg = check_regularization(mat.get("regularization", "none"))
+    if reg != "none" and model != "rve":
+        raise InputError(f"material.regularization = {reg!r} needs material.model = 'rve' (got {model!r})")
     thr = mat.get("threshold", 0.8)
     if not isinstance(thr, (int, float)) or not thr > 0:
         raise InputError(f"material.threshold = {thr!r} must be a number > 0 (≤ 1 to activate before the elastic limit)")
@@ -181,11 +185,13 @@ def _validate(cfg: dict) -> None:
 def build_material_factory(cfg: dict, macro_mesh=None):
     """``(n_points, global_index) -> GaussPointMaterial`` for the [material] table, wrapped in a
     :class:`~hcg_fe2.fe2.reinforcement.ReinforcedMaterial` when there is a [reinforcement] table
-    (then ``macro_mesh``, whose owned cells are the points, is required)."""
+    (then ``macro_mesh``, whose owned cells are the points, is required; also for
+    ``material.regularization = "crack_band"``, whose ℓt factors L/h come from the owned cells,
+    docs/fe2.md "Objective softening")."""
     if "reinforcement" in cfg:
         if macro_mesh is None:
             raise ValueError("build_material_factory: a [reinforcement] table needs the macro mesh")
-        concrete = build_material_factory({k: v for k, v in cfg.items() if k != "reinforcement"})
+        concrete = build_material_factory({k: v for k, v in cfg.items() if k != "reinforcement"}, macro_mesh)
         bounds = make_shape(cfg["mesh"].get("shape", "prism"), cfg["mesh"].get("size")).bounds()
         return reinforced_factory(cfg["reinforcement"], concrete, macro_mesh, bounds)
     mat = cfg["material"]
@@ -203,7 +209,13 @@ def build_material_factory(cfg: dict, macro_mesh=None):
 
     spec = _rve_spec(mat)
     thr = float(mat.get("threshold", 0.8)) if mat.get("adaptive", True) else None
-    return lambda n, gi: make_rve_material(spec, n, gi, thr)
+    reg = check_regularization(mat.get("regularization", "none"))
+    if reg == "none":
+        return lambda n, gi: make_rve_material(spec, n, gi, thr)
+    if macro_mesh is None:
+        raise ValueError("build_material_factory: material.regularization = 'crack_band' needs the macro mesh")
+    factors = length_scale_factors(reg, spec.box_length, cell_sizes(owned_cell_vertices(macro_mesh)))
+    return lambda n, gi: make_rve_material(spec, n, gi, thr, factors)
 
 
 # ----------------------------------------------------------------------------------------------

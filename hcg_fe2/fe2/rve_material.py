@@ -34,6 +34,7 @@ import numpy as np
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial, FacetStressIndicator
 from hcg_fe2.fe2.analytic_materials import LDPMHomogenizedElastic
 from hcg_fe2.fe2.material import GaussPointMaterial
+from hcg_fe2.fe2.regularization import check_scaled_length
 from hcg_fe2.geometry.periodic import generate_periodic_rve
 from hcg_fe2.ldpm.facet_law import facet_damage
 from hcg_fe2.ldpm.material import TENSILE_LENGTH_GUARD
@@ -70,6 +71,7 @@ class RVELibrary:
         self.spec = spec
         self._mix_key = json.dumps(spec.describe()["mix"], sort_keys=True, default=str)
         self.build_time = 0.0
+        self._scaled: dict = {}   # ℓt factor → FacetMaterial (crack band regularization)
 
     def realization(self, geometry_seed: int) -> _Realization:
         """The realization with this geometry seed (built on first use)."""
@@ -93,6 +95,17 @@ class RVELibrary:
 
     def of_cell(self, global_cell: int) -> _Realization:
         return self.realization(self.spec.geometry_key(global_cell))
+
+    def scaled_material(self, factor: float):
+        """The facet material of the spec with ℓt scaled by ``factor`` (crack band regularization,
+        docs/fe2.md "Objective softening"); the spec's own material for factor 1."""
+        if factor == 1.0:
+            return self.spec.material
+        m = self._scaled.get(factor)
+        if m is None:
+            m = self._scaled[factor] = self.spec.material.replace(
+                tensile_characteristic_length=float(self.spec.material.tensile_characteristic_length) * factor)
+        return m
 
     def elastic_tangents(self, global_index) -> np.ndarray:
         """(6, 6) if all points share one geometry, else (n, 6, 6) condensed elastic tangents."""
@@ -168,6 +181,12 @@ class RVEMaterial(GaussPointMaterial):
     Args:
         library: :class:`RVELibrary`.
         n_points, global_index: see :class:`GaussPointMaterial`.
+        length_scale: optional (n,) factors s of the facet tensile characteristic length of each
+            point's RVE, ℓt(point) = s·ℓt (crack band regularization, docs/fe2.md "Objective
+            softening"; :func:`hcg_fe2.fe2.regularization.length_scale_factors`). Points with the
+            same factor share one facet material; the elastic operators and factorization are
+            shared by all (they depend on E0 and α only). InputError if a scaled ℓt reaches the
+            facet law's large-edge guard for the longest facet edge of the point's RVE.
 
     Attributes:
         rve_solves: (n,) int64 RVE equilibrium solves per point (evaluations at the committed
@@ -178,10 +197,17 @@ class RVEMaterial(GaussPointMaterial):
 
     name = "rve"
 
-    def __init__(self, library: RVELibrary, n_points: int, global_index=None):
+    def __init__(self, library: RVELibrary, n_points: int, global_index=None, length_scale=None):
         self.library = library
         self.options = SolverOptions.from_dict(dict(library.spec.solver))
         super().__init__(n_points, global_index)
+        if length_scale is None:
+            self.length_scale = np.ones(self.n_points)
+        else:
+            self.length_scale = np.asarray(length_scale, float).reshape(-1).copy()
+            if self.length_scale.shape != (self.n_points,) or not np.all(self.length_scale > 0):
+                raise ValueError(f"RVEMaterial: length_scale must be {self.n_points} positive factors")
+            self._check_length_scale()
         self._solvers: dict = {}
         self._workspaces: dict = {}
         self._pending: set = set()   # points whose solver holds a trial state
@@ -195,6 +221,19 @@ class RVEMaterial(GaussPointMaterial):
     def elastic_tangent(self):
         return self._C_el
 
+    def _check_length_scale(self) -> None:
+        lt = float(self.library.spec.material.tensile_characteristic_length)
+        L = float(self.library.spec.box_length)
+        keys = np.array([self.library.spec.geometry_key(int(c)) for c in self.global_index], np.int64)
+        for key in np.unique(keys):
+            sel = keys == key
+            ell = float(self.library.realization(int(key)).ops.length.max())
+            check_scaled_length(lt, self.length_scale[sel], L, ell, self.global_index[sel])
+
+    def material_of(self, p: int):
+        """Facet material of the RVE of point p (ℓt scaled by ``length_scale[p]``)."""
+        return self.library.scaled_material(float(self.length_scale[p]))
+
     def solver(self, p: int):
         """The RVE solver of point p (created if needed)."""
         s = self._solvers.get(p)
@@ -204,7 +243,7 @@ class RVEMaterial(GaussPointMaterial):
             ws = self._workspaces.get(key)
             if ws is None:
                 ws = self._workspaces[key] = real.ops.workspace()
-            s = PeriodicRVESolver(real.ops, self.library.spec.material, self.options, workspace=ws)
+            s = PeriodicRVESolver(real.ops, self.material_of(p), self.options, workspace=ws)
             self._solvers[p] = s
         return s
 
@@ -322,7 +361,8 @@ class RVEMaterial(GaussPointMaterial):
         return s
 
 
-def make_rve_material(spec: RVESpec, n_points: int, global_index, adaptive_threshold: float | None = 0.8):
+def make_rve_material(spec: RVESpec, n_points: int, global_index, adaptive_threshold: float | None = 0.8,
+                      length_scale=None):
     """RVE material for the points of a rank, adaptive unless ``adaptive_threshold`` is None.
 
     Args:
@@ -330,9 +370,12 @@ def make_rve_material(spec: RVESpec, n_points: int, global_index, adaptive_thres
         n_points, global_index: points of this rank.
         adaptive_threshold: activation threshold of the facet-stress indicator (≤ 1; None →
             every point has an active RVE from the start).
+        length_scale: optional (n,) ℓt factors per point (see :class:`RVEMaterial`). The
+            activation indicator is unchanged: the facet strengths do not depend on ℓt below the
+            large-edge guard.
     """
     lib = RVELibrary(spec)
-    inner = RVEMaterial(lib, n_points, global_index)
+    inner = RVEMaterial(lib, n_points, global_index, length_scale)
     if adaptive_threshold is None:
         return inner
     ind = lib.indicator(inner.global_index) if n_points else (lambda e, p: np.zeros(e.shape[0]))
