@@ -1,0 +1,259 @@
+# SPDX-License-Identifier: MIT
+"""Objective softening in FE²: mesh refinement with and without crack band (tension bar, 3-point bending).
+
+Two cases, each on macro meshes of element size h, h/2, h/4 (``--element-sizes``) and with
+``[material] regularization = "none"`` and ``"crack_band"`` (docs/fe2.md, "Objective
+softening"); FE² with the benchmark mix, facet preset A, one periodic RVE of L = 48 mm = 4 da per
+macro Gauss point (one shared geometry), adaptive activation:
+
+* ``--case tension`` (default): a slender bar (default 12.5 × 12.5 × 100 mm; h = 50, 25, 12.5 mm
+  give 1, 2, 4 ... tetrahedron layers along the bar), bottom face fixed, top face pulled
+  (uz = λ δ, ux, uy free). The RVE of the cell nearest the bar centre has its facet strength
+  lowered by ``--weakening`` (2 %), so the bar localizes there and not at the clamped end.
+  The bar is thinner than the RVE: a numerical objectivity check, not a scale-separated FE²
+  model.
+* ``--case bending``: an unnotched beam (default 300 × 50 × 75 mm, span 250 mm) in three-point
+  bending; supports and load act on strips of width ``--strip`` mm imprinted on the bottom/top
+  faces (every mesh has the same strips): left support ux = uy = uz = 0, right uy = uz = 0,
+  load strip uz = −λ δ. P1 tetrahedra need h ≲ depth/4 for bending, i.e. thousands of RVEs:
+  not affordable on a laptop (h = 75 mm, 120 cells, took 3 min for 4 pre-peak increments).
+
+Prints per run: cells, active RVEs, increments, peak load, displacement at the peak, external
+work ∫F du and the RVE dissipation Σ_cells D V (to the last converged increment, also printed:
+a run whose macro Newton fails stops there), and writes ``OUT/curves.png`` (load–displacement,
+one line per mesh and regularization) and ``OUT/summary.json``.
+
+Full studies (hours on 2 cores)::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 6.25 --steps 50
+    mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2_regularization.py \\
+        --case bending --element-sizes 18.75 9.375 4.6875 --steps 40
+
+Coarse run quoted in docs/fe2.md::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 --steps 25
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from hcg_fe2.fe2.mesh import build_macro_mesh
+from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions
+from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
+from hcg_fe2.fe2.regularization import cell_sizes, length_scale_factors
+from hcg_fe2.fe2.reinforcement import owned_cell_vertices
+from hcg_fe2.fe2.adaptive import AdaptiveMaterial
+from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
+from hcg_fe2.geometry.mix import get_mix
+from hcg_fe2.geometry.shapes import Prism
+from hcg_fe2.ldpm.material import get_material
+from hcg_fe2.log import setup_logging
+from hcg_fe2.rve.spec import RVESpec
+
+STRIPS = ("support_left", "support_right", "load")
+STRIP_TAGS = {"support_left": 201, "support_right": 202, "load": 203}
+
+
+@dataclass(frozen=True)
+class StripBeam(Prism):
+    """A prism whose bottom face carries two support strips and whose top face a load strip
+    (imprinted, so the mesh has nodes on the strip edges whatever the element size)."""
+
+    span: float = 250.0
+    strip: float = 10.0
+    kind: str = field(default="prism", init=False)
+
+    def strips(self) -> dict:
+        """{name: (x centre, z of the face)}."""
+        x0 = 0.5 * (self.lx - self.span)
+        return {"support_left": (x0, 0.0), "support_right": (x0 + self.span, 0.0), "load": (0.5 * self.lx, self.lz)}
+
+    def add_to_occ(self, occ) -> int:
+        box = occ.addBox(0, 0, 0, self.lx, self.ly, self.lz)
+        rects = [occ.addRectangle(xc - 0.5 * self.strip, 0.0, z, self.strip, self.ly) for xc, z in self.strips().values()]
+        out, _ = occ.fragment([(3, box)], [(2, r) for r in rects])
+        vols = [t for d, t in out if d == 3]
+        if len(vols) != 1:
+            raise RuntimeError(f"imprinting the strips gave {len(vols)} volumes")
+        return vols[0]
+
+
+def tag_strips(mm, beam):
+    """The macro mesh with the strip facets tagged as surfaces ``support_left`` ... (replacing zmin/zmax)."""
+    from dolfinx.mesh import locate_entities_boundary, meshtags
+
+    msh = mm.mesh
+    fdim = msh.topology.dim - 1
+    idx, val = [mm.facet_tags.indices.copy()], [mm.facet_tags.values.copy()]
+    tol = 1e-6 * beam.lx
+    for name, (xc, z) in beam.strips().items():
+        f = locate_entities_boundary(msh, fdim, lambda x, xc=xc, z=z: (np.abs(x[2] - z) < tol)
+                                     & (np.abs(x[0] - xc) <= 0.5 * beam.strip + tol))
+        keep = ~np.isin(idx[0], f)
+        idx[0], val[0] = idx[0][keep], val[0][keep]
+        idx.append(f.astype(np.int32))
+        val.append(np.full(f.size, STRIP_TAGS[name], np.int32))
+    i = np.concatenate(idx)
+    v = np.concatenate(val)
+    order = np.argsort(i)
+    ft = meshtags(msh, fdim, i[order], v[order])
+    return replace(mm, facet_tags=ft, surfaces={**mm.surfaces, **STRIP_TAGS})
+
+
+class WeakenedRVEMaterial(RVEMaterial):
+    """RVE material whose points in ``weak`` (local indices) have the facet strength × ``factor``."""
+
+    def __init__(self, library, n_points, global_index, length_scale, weak=(), factor=1.0):
+        super().__init__(library, n_points, global_index, length_scale)
+        self.weak, self.factor = set(int(p) for p in weak), float(factor)
+
+    def material_of(self, p):
+        m = super().material_of(p)
+        return m.replace(tensile_strength=self.factor * m.tensile_strength) if int(p) in self.weak else m
+
+
+def nearest_cell(mm, point, comm):
+    """Local indices (0 or 1 of them) of the owned cell whose centroid is nearest ``point`` (globally)."""
+    x = owned_cell_vertices(mm).mean(axis=1)
+    d = np.linalg.norm(x - np.asarray(point, float), axis=1)
+    i = int(np.argmin(d)) if d.size else -1
+    best = comm.allreduce((float(d[i]) if d.size else np.inf, comm.rank), op=MPI.MIN)
+    return [i] if best[1] == comm.rank and i >= 0 else []
+
+
+def setup_case(args, h, comm):
+    """(macro mesh, Dirichlet conditions, loaded surface, weakened local points)."""
+    if args.case == "bending":
+        beam = StripBeam(*args.size, span=args.span, strip=args.strip)
+        mm = tag_strips(build_macro_mesh(beam, h, comm), beam)
+        bcs = [Dirichlet("support_left", c) for c in range(3)] + [
+            Dirichlet("support_right", 1), Dirichlet("support_right", 2), Dirichlet("load", 2, 0.0, -args.delta)]
+        return mm, bcs, "load", -1.0, []
+    lx, ly, lz = args.size
+    mm = build_macro_mesh(Prism(lx, ly, lz), h, comm)
+    bcs = [Dirichlet("bottom", c) for c in range(3)] + [Dirichlet("top", 2, 0.0, args.delta)]
+    return mm, bcs, "top", 1.0, nearest_cell(mm, (lx / 2, ly / 2, lz / 2), comm)
+
+
+def run_case(args, h, regularization, spec, comm, threshold=0.8):
+    mm, bcs, loaded, sign, weak = setup_case(args, h, comm)
+    factors = length_scale_factors(regularization, spec.box_length, cell_sizes(owned_cell_vertices(mm)))
+    lib = RVELibrary(spec)
+
+    def factory(n, gi):
+        inner = WeakenedRVEMaterial(lib, n, gi, factors, weak, 1.0 - args.weakening)
+        ind = lib.indicator(inner.global_index)
+        return AdaptiveMaterial(inner, ind, threshold, elastic_tangent=inner.elastic_tangent)
+
+    t0 = time.perf_counter()
+    p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded])
+    rows = [(0.0, 0.0)]
+
+    def on_step(rec):
+        f = sign * p.reactions()[loaded][2]
+        u = sign * p.surface_displacements()[loaded][2]
+        rows.append((u, f))
+
+    s = IncrementalSolver(p, NewtonOptions(rtol=1e-6, max_iterations=15), StepOptions(max_cutbacks=4, grow_factor=1.0),
+                          on_step=on_step)
+    stop = ""
+    try:
+        s.advance_to(1.0, nominal_increment=1.0 / args.steps)
+    except ConvergenceError as exc:
+        stop = str(exc)
+    fields = p.material.cell_fields()
+    vol = np.abs(np.linalg.det(owned_cell_vertices(mm)[:, 1:] - owned_cell_vertices(mm)[:, :1])) / 6.0
+    diss = comm.allreduce(float(np.sum(fields.get("rve_dissipation_density_MPa", np.zeros(vol.size)) * vol)))
+    active = comm.allreduce(int(np.sum(fields.get("active", np.ones(vol.size)))))
+    hmin = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).min()) if vol.size else np.inf, op=MPI.MIN)
+    hmax = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).max()) if vol.size else 0.0, op=MPI.MAX)
+    wall = time.perf_counter() - t0
+    p.destroy()
+    c = np.array(rows)
+    k = int(np.argmax(c[:, 1]))
+    work = float(np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])))
+    return {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
+            "active_rves": active, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
+            "peak_N": float(c[k, 1]), "deflection_at_peak_mm": float(c[k, 0]), "last_deflection_mm": float(c[-1, 0]),
+            "last_load_N": float(c[-1, 1]), "external_work_Nmm": work, "rve_dissipation_Nmm": diss, "wall_s": wall,
+            "curve": c.tolist()}
+
+
+def plot(results, path, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    sizes = sorted({r["element_size"] for r in results}, reverse=True)
+    colors = dict(zip(sizes, plt.cm.viridis(np.linspace(0.0, 0.8, len(sizes)))))
+    for r in results:
+        c = np.array(r["curve"])
+        ax.plot(c[:, 0], c[:, 1] / 1e3, "-" if r["regularization"] == "crack_band" else "--",
+                color=colors[r["element_size"]], marker=".",
+                label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}")
+    ax.set_xlabel("displacement of the loaded face u [mm]")
+    ax.set_ylabel("load F [kN]")
+    ax.set_title(f"FE² {title}: mesh refinement, crack band (solid) vs none (dashed)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", choices=("tension", "bending"), default="tension")
+    ap.add_argument("--element-sizes", type=float, nargs="+", default=[50.0, 25.0, 12.5])
+    ap.add_argument("--regularizations", nargs="+", default=["none", "crack_band"])
+    ap.add_argument("--size", type=float, nargs=3, default=None,
+                    help="x y z extent, mm (tension: 12.5 12.5 100; bending: 300 50 75)")
+    ap.add_argument("--weakening", type=float, default=0.02, help="tension: relative strength loss of the centre cell")
+    ap.add_argument("--span", type=float, default=250.0)
+    ap.add_argument("--strip", type=float, default=10.0, help="width of the support/load strips, mm")
+    ap.add_argument("--delta", type=float, default=None, help="final displacement of the loaded face, mm "
+                    "(tension 0.2, bending 0.3)")
+    ap.add_argument("--steps", type=int, default=40)
+    ap.add_argument("--box-length", type=float, default=48.0, help="RVE edge L, mm (≥ 4 da = 48 mm)")
+    ap.add_argument("--out", default="results/bench_fe2_regularization")
+    args = ap.parse_args(argv)
+    if args.size is None:
+        args.size = [12.5, 12.5, 100.0] if args.case == "tension" else [300.0, 50.0, 75.0]
+    if args.delta is None:
+        args.delta = 0.2 if args.case == "tension" else 0.3
+    comm = MPI.COMM_WORLD
+    setup_logging("WARNING", comm)
+    spec = RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=args.box_length, seed=1,
+                   realizations=1, solver={"backend": "superlu"})
+    RVELibrary(spec).realization(spec.seed)
+    out = Path(args.out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for h in args.element_sizes:
+        for reg in args.regularizations:
+            r = run_case(args, h, reg, spec, comm)
+            results.append(r)
+            if comm.rank == 0:
+                print(f"h = {h:g} mm ({r['cells']} cells, cell sizes {r['cell_size_range_mm'][0]:.1f}–"
+                      f"{r['cell_size_range_mm'][1]:.1f} mm), {reg}: {r['active_rves']} active RVEs, "
+                      f"{r['increments']} increments to δ = {r['last_deflection_mm']:.4f} mm (F = {r['last_load_N']:.0f} N); "
+                      f"peak {r['peak_N']:.0f} N at δ = {r['deflection_at_peak_mm']:.4f} mm; "
+                      f"∫F dδ = {r['external_work_Nmm']:.2f} N·mm, RVE dissipation {r['rve_dissipation_Nmm']:.2f} N·mm; "
+                      f"{r['wall_s']:.0f} s" + (f"; stopped: {r['stopped']}" if r["stopped"] else ""), flush=True)
+                (out / "summary.json").write_text(json.dumps({"args": vars(args), "results": results}, indent=1))
+                title = "bar in tension" if args.case == "tension" else "three-point bending"
+                plot(results, out / "curves.png", title)
+
+
+if __name__ == "__main__":
+    main()
