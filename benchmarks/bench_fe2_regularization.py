@@ -57,7 +57,6 @@ from hcg_fe2.ldpm.material import get_material
 from hcg_fe2.log import setup_logging
 from hcg_fe2.rve.spec import RVESpec
 
-STRIPS = ("support_left", "support_right", "load")
 STRIP_TAGS = {"support_left": 201, "support_right": 202, "load": 203}
 
 

@@ -62,7 +62,8 @@ def length_scale_factors(regularization: str, box_length: float, sizes) -> np.nd
     if regularization == "none":
         return np.ones(h.shape)
     if not np.all(h > 0):
-        raise InputError(f"material.regularization = 'crack_band' needs cells of positive size, got min h = {h.min():g} mm")
+        raise InputError(f"material.regularization = 'crack_band' needs cells of positive size, "
+                         f"got min h = {h.min():g} mm")
     return float(box_length) / h
 
 
