@@ -159,6 +159,9 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         f = sign * p.reactions()[loaded][2]
         u = sign * p.surface_displacements()[loaded][2]
         rows.append((u, f))
+        if comm.rank == 0:
+            print(f"    [{regularization}, h = {h:g}] λ = {rec.load_factor:.4f}: u = {u:.5f} mm, F = {f:.1f} N, "
+                  f"{rec.iterations} Newton, {rec.attempts} attempt(s), {rec.wall_time:.1f} s", flush=True)
 
     s = IncrementalSolver(p, NewtonOptions(rtol=1e-6, max_iterations=15), StepOptions(max_cutbacks=4, grow_factor=1.0),
                           on_step=on_step)
