@@ -29,7 +29,7 @@ Full studies (hours on 2 cores)::
     mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2_regularization.py \\
         --case bending --element-sizes 18.75 9.375 4.6875 --steps 40
 
-Coarse run quoted in docs/fe2.md::
+Coarse run (not yet completed on the 2-core VM, see docs/results.md)::
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 --steps 25
 """
