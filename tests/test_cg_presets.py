@@ -90,15 +90,17 @@ def test_preset_loads_and_equals_its_calibration_file(preset_dir):
         get_material("C30-CG7")
 
 
-@pytest.mark.parametrize("name", sorted(cg_presets()) or [None])
-def test_shipped_presets_equal_their_calibration_files(name, monkeypatch):
+def test_shipped_presets_equal_their_calibration_files(monkeypatch):
+    """Every folder shipped in the package's preset directory is a converged preset equal to its
+    calibration file, for its own coarse-grained mix; nothing else lives there (today: README only)."""
     monkeypatch.delenv(CG_MATERIALS_ENV, raising=False)
-    if name is None:
-        pytest.skip(f"no CG preset shipped in {CG_MATERIALS_DIR} yet")
-    p = cg_presets()[name]
-    _check_equals_file(name, p.path)
-    assert p.converged
-    assert get_mix(p.base_mix).coarsened(p.coarse_graining_factor).to_dict() == p.coarse_mix
+    shipped = cg_presets()
+    folders = sorted(f.name for f in CG_MATERIALS_DIR.iterdir() if f.is_dir() and not f.name.startswith(("_", ".")))
+    assert folders == sorted(shipped)          # every shipped folder loads as a preset
+    for name, p in shipped.items():
+        _check_equals_file(name, p.path)
+        assert p.converged
+        assert get_mix(p.base_mix).coarsened(p.coarse_graining_factor).to_dict() == p.coarse_mix
 
 
 def test_search_path_argument_and_bad_folders(tmp_path):
