@@ -20,7 +20,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
 from mpi4py import MPI
 
 from hcg_fe2.parallel import install_abort_handler

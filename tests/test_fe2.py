@@ -18,7 +18,7 @@ from mpi4py import MPI
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial, StrainNormIndicator
 from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, isotropic_tangent
-from hcg_fe2.fe2.material import point_seed
+from hcg_fe2.rve.spec import point_seed
 from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions, convergence_orders
 from hcg_fe2.fe2.problem import AffineDisplacement, Dirichlet, MacroProblem
 

@@ -23,7 +23,7 @@ Protocol (the call is a *trial*: a pure function of the strain and of the commit
 
 A material holds the points of its rank only (owned cells, one Gauss point per cell) and knows
 their global cell indices (``global_index``), from which per-point random seeds are derived
-(:func:`point_seed`), so that results do not depend on the number of ranks. Every material
+(``hcg_fe2.rve.spec.point_seed``), so that results do not depend on the number of ranks. Every material
 counts its evaluations per point (``evaluations``, and ``inner_evaluations`` of the RVEs behind
 an :class:`AdaptiveMaterial`).
 
@@ -43,9 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcg_fe2.errors import InputError
-from hcg_fe2.rve.spec import point_seed  # noqa: F401  (the seed of a point's RVE)
 
-__all__ = ["MaterialResponse", "GaussPointMaterial", "point_seed"]
+__all__ = ["MaterialResponse", "GaussPointMaterial"]
 
 
 @dataclass
