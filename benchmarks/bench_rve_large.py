@@ -17,6 +17,11 @@ Usage::
     .venv/bin/python benchmarks/bench_rve_large.py --mix C30 --box 250 --increments 24 --max-strain 3.6e-4
     .venv/bin/python benchmarks/bench_rve_large.py --mix C40 --box 250 --increments 6 --max-strain 1.2e-4
     .venv/bin/python benchmarks/bench_rve_large.py --mix C30 --box 250 --tangent      # FE² setting
+    .venv/bin/python benchmarks/bench_rve_large.py --mix C30 --box 250 --method explicit --max-strain 4.8e-4
+
+``--method explicit`` runs the quasi-static explicit increments (stresses only; ``--rate`` is
+``explicit_strain_per_period``); every increment then counts as nonlinear (its time steps are
+printed as corrections).
 
 Target (HCG calibration): < 5 s per nonlinear increment at 2 800 particles.
 """
@@ -52,6 +57,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-strain", type=float, default=3.6e-4)
     ap.add_argument("--tangent", action="store_true", help="compute the condensed tangent every increment")
     ap.add_argument("--backend", default="auto", choices=("auto", "mumps", "superlu"))
+    ap.add_argument("--method", default="auto", choices=("auto", "newton", "initial_stiffness", "explicit"))
+    ap.add_argument("--rate", type=float, default=1e-5, help="explicit_strain_per_period (explicit method)")
     a = ap.parse_args(argv)
 
     mix = mix_from_config(a.mix)
@@ -70,7 +77,10 @@ def main(argv=None) -> int:
     print(f"set-up: geometry {t_geo:.1f} s, operators {t_ops:.1f} s, elastic factorization + 6 solves {t_el:.1f} s "
           f"(factor nnz {el.factorization.nnz_factors:,}); peak memory so far {peak_rss_gb():.2f} GB")
 
-    opts = SolverOptions(compute_tangent=a.tangent, backend=a.backend)
+    if a.method == "explicit" and a.tangent:
+        ap.error("--method explicit gives stresses only (no --tangent)")
+    extra = {"explicit_strain_per_period": a.rate} if a.method == "explicit" else {}
+    opts = SolverOptions(method=a.method, compute_tangent=a.tangent, backend=a.backend, **extra)
     solver = PeriodicRVESolver(ops, material, opts)
     rows = []
 
@@ -82,13 +92,17 @@ def main(argv=None) -> int:
               flush=True)
 
     print(f"uniaxial tension, {a.increments} increments to ε11 = {a.max_strain:g}, "
-          f"compute_tangent = {str(a.tangent).lower()}")
+          f"method {a.method}, compute_tangent = {str(a.tangent).lower()}")
+    if solver.explicit_setup is not None:
+        st = solver.explicit_setup
+        print(f"explicit: Δt = {st.time_step:.3e} s, ω₁ = {st.omega_1:.4g} rad/s, {st.steps_per_period:.1f} steps "
+              f"per period, rate {a.rate:g} per period")
     t0 = time.perf_counter()
     result = run_path(solver, mixed.uniaxial_tension(a.max_strain, a.increments, "x"), stop_after_peak=0.3,
                       callback=report)
     t_path = time.perf_counter() - t0
     arr = np.array(rows, float).reshape(-1, 6)
-    nonlinear = arr[arr[:, 3] > 1] if arr.size else arr
+    nonlinear = (arr if a.method == "explicit" else arr[arr[:, 3] > 1]) if arr.size else arr
     peak = float(np.max(arr[:, 2])) if arr.size else float("nan")
     print(f"path: {len(rows)} increments in {t_path:.1f} s ({'completed' if result.completed else result.reason}); "
           f"peak σ11 {peak:.4f} MPa")

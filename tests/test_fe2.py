@@ -430,7 +430,8 @@ def test_runner_rejects_bad_configs():
                        (["bc.1.uz=1.0"], "no bc has a 'load'"),
                        (["load.cutback_factor=1.5"], "cutback_factor"),
                        (["newton.max_iterations=0"], "max_iterations"),
-                       (["material.rve.realizations=0"], "realizations")):
+                       (["material.rve.realizations=0"], "realizations"),
+                       (["material.rve.solver={method='explicit', compute_tangent=false}"], "needs the RVE tangent")):
         with pytest.raises(InputError, match=words.replace("(", r"\(")):
             resolve_config(base, bad)
     from hcg_fe2.fe2.mesh import build_macro_mesh

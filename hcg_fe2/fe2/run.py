@@ -91,7 +91,11 @@ class FE2Summary:
 
 def _rve_spec(mcfg: dict) -> RVESpec:
     """The RVE of the ``[material.rve]`` table (the RVE table style of every command)."""
-    return RVESpec.from_table(mcfg.get("rve", {}), "material.rve", keys=("seed", "realizations"))
+    spec = RVESpec.from_table(mcfg.get("rve", {}), "material.rve", keys=("seed", "realizations"))
+    if spec.solver.get("method") == "explicit":
+        raise InputError("material.rve.solver.method = 'explicit' gives stresses only, and the FE² macro Newton "
+                         "needs the RVE tangent: use 'auto', 'newton' or 'initial_stiffness'")
+    return spec
 
 
 def _parse_bc(cfg: dict) -> list:

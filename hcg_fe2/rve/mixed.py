@@ -275,6 +275,7 @@ class PathRecord:
         corrections: kinds of its corrections ("R", "N", "E").
         approximate: the RVE solve was accepted at stagnation (``RVEStatus.approximate``).
         held_facets: facets held on the compressive branch (``RVEStatus.held_facets``).
+        external_work, damping_work, kinetic_energy: explicit method (``RVEStatus``), N·mm.
     """
 
     increment: int
@@ -295,6 +296,9 @@ class PathRecord:
     corrections: str = ""
     approximate: bool = False
     held_facets: int = 0
+    external_work: float = 0.0
+    damping_work: float = 0.0
+    kinetic_energy: float = 0.0
 
 
 @dataclass
@@ -382,7 +386,9 @@ def run_path(solver, path: LoadPath, *, mixed: MixedControl | None = None, max_c
                                  skew_ratio=res.skew_ratio, rates=st.rates,
                                  residuals=list(st.residual_history[-1]) if st.residual_history else [],
                                  corrections="".join(st.corrections[-1]) if st.corrections else "",
-                                 approximate=st.approximate, held_facets=st.held_facets)
+                                 approximate=st.approximate, held_facets=st.held_facets,
+                                 external_work=st.external_work, damping_work=st.damping_work,
+                                 kinetic_energy=st.kinetic_energy)
                 records.append(rec)
                 if callback is not None:
                     callback(rec)

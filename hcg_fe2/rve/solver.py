@@ -41,6 +41,7 @@ from hcg_fe2.errors import InputError, require_choice, require_positive
 from hcg_fe2.ldpm.facet_law import FacetState
 from hcg_fe2.ldpm.mandel import mandel_from_tensor
 from hcg_fe2.ldpm.material import FacetMaterial
+from hcg_fe2.rve.explicit import ExplicitIncrement
 from hcg_fe2.rve.facet_update import _subset, branch_jump, update_rve_facets
 from hcg_fe2.rve.linear_solvers import make_factorization
 from hcg_fe2.rve.operators import RVEOperators
@@ -67,7 +68,7 @@ HOLD_AFTER_TOGGLES = 2
 HOLD_JUMP_TOLERANCE = 1e-6
 
 #: Methods of :class:`SolverOptions`.
-METHODS = ("auto", "newton", "initial_stiffness")
+METHODS = ("auto", "newton", "initial_stiffness", "explicit")
 
 
 @dataclass
@@ -83,7 +84,10 @@ class SolverOptions:
             ``"auto"`` (default) — the same with the factorization of the committed tangent
             (elastic while the committed state is elastic), switching to Newton when the
             iterations contract by less than ``contraction`` (and, like ``"newton"``, to
-            elastic iterations if Newton finds no descent).
+            elastic iterations if Newton finds no descent);
+            ``"explicit"`` — damped pseudo-dynamics of the fluctuations over each increment
+            (``hcg_fe2.rve.explicit``): stresses only (needs ``compute_tangent = false``), a
+            fixed cost per increment, and it passes snap-backs of the static path at the peak.
         tolerance: convergence when ‖r‖ ≤ tolerance · ‖Σ A ℓ |G|ᵀ|t|‖ (moments scaled by the
             mean edge length), i.e. relative to the magnitude of the balanced facet forces.
         max_iterations: corrections per (sub-)increment (all kinds together).
@@ -111,6 +115,11 @@ class SolverOptions:
             RVE); otherwise the shared elastic factorization is used.
         backend: sparse LU backend, ``"auto"`` (MUMPS if petsc4py has it, else SuperLU),
             ``"superlu"`` or ``"mumps"``.
+        explicit_strain_per_period: ``"explicit"`` only: loading rate, the largest change of a
+            macro strain component per period 2π/ω₁ of the lowest shear wave of the cell
+            (smaller is closer to static; an increment takes at least one period).
+        damping_ratio: ``"explicit"`` only: ξ of the mass-proportional damping c = 2 ξ ω₁.
+        time_step_safety: ``"explicit"`` only: Δt = safety · 2/ω_max (Gershgorin), in (0, 1].
     """
 
     method: str = "auto"
@@ -127,6 +136,9 @@ class SolverOptions:
     compute_tangent: bool = True
     keep_factorization: bool = True
     backend: str = "auto"
+    explicit_strain_per_period: float = 1e-5
+    damping_ratio: float = 1.0
+    time_step_safety: float = 0.8
 
     def __post_init__(self):
         require_choice("method", self.method, METHODS)
@@ -145,6 +157,12 @@ class SolverOptions:
             require_positive("max_strain_increment", self.max_strain_increment)
         if self.stagnation_tolerance is not None:
             require_positive("stagnation_tolerance", self.stagnation_tolerance)
+        require_positive("explicit_strain_per_period", self.explicit_strain_per_period)
+        require_positive("damping_ratio", self.damping_ratio)
+        if not 0.0 < float(self.time_step_safety) <= 1.0:
+            raise InputError(f"time_step_safety = {self.time_step_safety!r} must lie in (0, 1]")
+        if self.method == "explicit" and self.compute_tangent:
+            raise InputError("method = 'explicit' gives stresses only: set compute_tangent = false")
 
     @classmethod
     def from_dict(cls, values: dict) -> "SolverOptions":
@@ -178,6 +196,7 @@ class RVEState:
         elastic: True if every facet is on its elastic branch (D = D_el, ∂σ/∂ε_V = 0).
         substeps: sub-increments the state was reached in (from the committed state).
         k_mf: (6, 6 N) K_Mf = ∂(Vσ)/∂q at this state (bordered mixed-control corrections).
+        velocity: (6 N,) dq/dt of the explicit method (mm/s, rad/s), None = at rest.
     """
 
     macro_strain: np.ndarray
@@ -191,6 +210,7 @@ class RVEState:
     elastic: bool = True
     substeps: int = 1
     k_mf: np.ndarray | None = None
+    velocity: np.ndarray | None = None
 
     def copy(self) -> "RVEState":
         """Deep copy of the arrays (the factorization is shared: it is never modified)."""
@@ -198,7 +218,8 @@ class RVEState:
                         stress=self.stress.copy(), stress_full=self.stress_full.copy(),
                         tangent=self.tangent.copy(), modes=None if self.modes is None else self.modes.copy(),
                         factorization=self.factorization, elastic=self.elastic, substeps=self.substeps,
-                        k_mf=None if self.k_mf is None else self.k_mf.copy())
+                        k_mf=None if self.k_mf is None else self.k_mf.copy(),
+                        velocity=None if self.velocity is None else self.velocity.copy())
 
     def copy_from(self, other: "RVEState") -> None:
         """Overwrite in place with ``other`` (commit)."""
@@ -213,6 +234,7 @@ class RVEState:
         self.elastic = other.elastic
         self.substeps = other.substeps
         self.k_mf = _copy_optional(self.k_mf, other.k_mf)
+        self.velocity = _copy_optional(self.velocity, other.velocity)
 
     @property
     def dissipated_energy(self) -> float:
@@ -248,6 +270,11 @@ class RVEStatus:
             residual accepted.
         held_facets: facets held on the compressive branch (most in one sub-increment; see
             ``hcg_fe2.rve.facet_update.update_rve_facets``).
+        time_steps: explicit method: time steps of the increment (``iterations`` counts them too).
+        kinetic_energy: explicit method: kinetic energy at the end of the increment, N·mm.
+        damping_work: explicit method: work of the damping forces over the increment, N·mm.
+        external_work: explicit method: macro work ∫ V σ·dE of the increment, N·mm (balance:
+            Σ external = Σ facet internal work + kinetic energy + Σ damping work).
     """
 
     converged: bool = False
@@ -263,6 +290,10 @@ class RVEStatus:
     stress_spread: float = 0.0
     accepted_residual: float = 0.0
     held_facets: int = 0
+    time_steps: int = 0
+    kinetic_energy: float = 0.0
+    damping_work: float = 0.0
+    external_work: float = 0.0
 
     @property
     def rates(self) -> list:
@@ -380,6 +411,11 @@ class PeriodicRVESolver:
         self._toggles = self._branch = self._hold = None
         self._macro_assembled = False        # the last _evaluate assembled the macro blocks
         self._trial: RVEState | None = None
+        self._explicit = None
+        if self.options.method == "explicit":
+            self._explicit = ExplicitIncrement(ops, self.params, el.tangent, self._e0,
+                                               float(material.shear_normal_coupling), self.options,
+                                               self._stress_ref)
         self.stats = {"updates": 0, "iterations": 0, "factorizations": 0}
 
     # ------------------------------------------------------------------ public API
@@ -387,6 +423,11 @@ class PeriodicRVESolver:
     def trial(self) -> RVEState | None:
         """Trial state of the last successful :meth:`update` (None after advance/revert)."""
         return self._trial
+
+    @property
+    def explicit_setup(self):
+        """Time-integration constants of the explicit method (``ExplicitSetup``), or None."""
+        return None if self._explicit is None else self._explicit.setup
 
     @property
     def elastic_tangent(self) -> np.ndarray:
@@ -429,6 +470,8 @@ class PeriodicRVESolver:
         status = RVEStatus()
         self.stats["updates"] += 1
         self._trial = None
+        if self._explicit is not None:
+            return self._update_explicit(e_new, ctrl, status)
         p = np.ones(6, dtype=bool) if ctrl is None else ~ctrl[0]
         d_e = np.where(p, e_new - c.macro_strain, 0.0)
         n_split = 1
@@ -478,6 +521,31 @@ class PeriodicRVESolver:
         skew, ratio = _skew(trial.stress_full)
         return RVEResponse(stress=trial.stress.copy(), tangent=trial.tangent.copy(), status=status, trial=trial,
                            skew=skew, skew_ratio=ratio, strain=trial.macro_strain.copy())
+
+    def _update_explicit(self, e_new, ctrl, status) -> RVEResponse:
+        """One increment by quasi-static explicit time stepping (``method = "explicit"``)."""
+        c = self.committed
+        q, v, e, facets, stress, info = self._explicit.run(c, e_new, ctrl)
+        status.time_steps = status.iterations = int(info["steps"])
+        status.kinetic_energy = float(info["kinetic_energy"])
+        status.damping_work = float(info["damping_work"])
+        status.external_work = float(info["external_work"])
+        status.substeps = 1
+        self.stats["iterations"] += status.iterations
+        if info["reason"]:
+            status.reason = info["reason"]
+            skew, ratio = _skew(c.stress_full)
+            return RVEResponse(stress=c.stress.copy(), tangent=c.tangent.copy(), status=status, trial=None,
+                               skew=skew, skew_ratio=ratio, strain=c.macro_strain.copy())
+        status.converged = True
+        stress_full = self._explicit.ws.sigma_full / self.ops.volume
+        trial = RVEState(macro_strain=e, q=q, facets=facets, stress=stress, stress_full=stress_full.copy(),
+                         tangent=c.tangent.copy(), modes=None, factorization=None, elastic=False, k_mf=None,
+                         velocity=v)
+        self._trial = trial
+        skew, ratio = _skew(trial.stress_full)
+        return RVEResponse(stress=stress.copy(), tangent=trial.tangent.copy(), status=status, trial=trial,
+                           skew=skew, skew_ratio=ratio, strain=e.copy())
 
     def advance(self) -> None:
         """Commit the trial state of the last successful update."""
