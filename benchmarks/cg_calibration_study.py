@@ -12,6 +12,10 @@ Subcommands (docs/hcg_calibration.md, 'Coarse-grained material presets'):
              whose optimizer stopped on the evaluation cap).
 ``report``   table of the installed presets: parameters vs the FS ones, critical size, and the
              trend of each parameter with n per base mix.
+``unseen``   an installed CG preset on a loading history it was not fitted to (default: pure
+             shear ε̄12, other stresses 0): FS and CG RVEs of the preset's size and seeds, the
+             explicit solver of the calibration; prints the peaks, their error and the dissipated
+             energies, writes ``unseen_<history>.png`` and ``.json`` into ``--outdir``.
 ``critical-size``  the critical RVE size l_cr of a mix from the FS uniaxial tension response of one
              small RVE (default L0 = 5·da), and whether a coarsening factor n is admissible
              (5·n·da ≤ L < l_cr) or the largest one that is.
@@ -21,11 +25,13 @@ Usage::
     .venv/bin/python benchmarks/cg_calibration_study.py run --mix C30 --n 2.5 --outdir results/cg_C30_n2.5
     .venv/bin/python benchmarks/cg_calibration_study.py install results/cg_C30_n2.5 --name C30-CG2.5
     .venv/bin/python benchmarks/cg_calibration_study.py report
+    .venv/bin/python benchmarks/cg_calibration_study.py unseen --preset C30-CG2.5 --outdir results/unseen_C30-CG2.5
     .venv/bin/python benchmarks/cg_calibration_study.py critical-size --mix C30 --n 2.5 --increments 40 --max-strain 6e-4
 """
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 from pathlib import Path
@@ -35,7 +41,7 @@ from hcg_fe2.cg.presets import install_preset, preset_rows
 from hcg_fe2.cg.run import resolve_config, run
 from hcg_fe2.errors import InputError
 from hcg_fe2.geometry.mix import mix_from_config
-from hcg_fe2.ldpm.material import load_cg_preset, material_from_config
+from hcg_fe2.ldpm.material import find_cg_preset, load_cg_preset, material_from_config
 from hcg_fe2.parallel import install_abort_handler
 
 #: Short labels of the facet parameters in the tables.
@@ -148,6 +154,60 @@ def cmd_critical_size(a) -> int:
     return 0
 
 
+def cmd_unseen(a) -> int:
+    import numpy as np
+
+    from hcg_fe2.io.results import save_figure
+
+    preset = find_cg_preset(a.preset, a.dir)
+    if preset is None:
+        raise InputError(f"--preset {a.preset!r} is not an installed CG preset (see the 'report' subcommand)")
+    fine_mix = mix_from_config(preset.base_mix)
+    cg_mix = fine_mix.coarsened(preset.coarse_graining_factor)
+    fs_mat = material_from_config(preset.base_mix)
+    cg_mat = preset.material()
+    history = History(a.history, a.max_strain, a.increments, stop_after_peak=a.stop_after_peak)
+    solver = {"method": "explicit", "compute_tangent": False, "explicit_strain_per_period": a.rate}
+    out = Path(a.outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for model, mix, mat, seeds in (("FS", fine_mix, fs_mat, preset.fs_seeds), ("CG", cg_mix, cg_mat, preset.cg_seeds)):
+        runs[model] = []
+        for seed in seeds:
+            r = rve_response(mix, mat, preset.box_length, int(seed), history, solver)
+            runs[model].append(r)
+            k = history.path().monitor
+            print(f"{model} seed {seed}: {r.n} of {history.increments} increments, peak |σ_{k + 1}| "
+                  f"{np.max(np.abs(r.stress[:, k])):.4f} MPa (Mandel), {r.wall_time:.0f} s", flush=True)
+    k = history.path().monitor
+    scale = 1.0 / np.sqrt(2.0) if k >= 3 else 1.0          # Mandel shear → tensor component
+    peaks = {m: float(np.mean([np.max(np.abs(r.stress[:, k])) for r in rs])) * scale for m, rs in runs.items()}
+    diss = {m: float(np.mean([r.dissipated_energy[-1] for r in rs if r.n])) for m, rs in runs.items()}
+    err = peaks["CG"] / peaks["FS"] - 1.0
+    print(f"{preset.name}, {a.history}: mean peak FS {peaks['FS']:.4f}, CG {peaks['CG']:.4f} MPa ({err:+.1%}); "
+          f"dissipated energy at the last increment FS {diss['FS']:.4g}, CG {diss['CG']:.4g} MPa")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for m, style in (("FS", "-"), ("CG", "--")):
+        for i, r in enumerate(runs[m]):
+            ax.plot(np.abs(r.strain[:, k]) * scale, np.abs(r.stress[:, k]) * scale, style,
+                    color="k" if m == "FS" else "C1", label=m if i == 0 else None, lw=1)
+    ax.set_xlabel(f"|ε̄| (component {k + 1}, tensor)")
+    ax.set_ylabel("|σ̄| [MPa]")
+    ax.set_title(f"{preset.name}: {a.history} (not fitted); peak CG/FS − 1 = {err:+.1%}", fontsize=9)
+    ax.legend()
+    save_figure(fig, out / f"unseen_{a.history}.png")
+    summary = {"preset": preset.name, "history": history.__dict__, "solver": solver, "box_length_mm": preset.box_length,
+               "fs_seeds": list(preset.fs_seeds), "cg_seeds": list(preset.cg_seeds), "peak_MPa": peaks,
+               "peak_error": err, "dissipated_energy_MPa": diss,
+               "wall_time_s": {m: float(sum(r.wall_time for r in rs)) for m, rs in runs.items()},
+               "completed": {m: [bool(r.completed) for r in rs] for m, rs in runs.items()}}
+    (out / f"unseen_{a.history}.json").write_text(json.dumps(summary, indent=2))
+    print(f"wrote {out}/unseen_{a.history}.png, .json")
+    return 0
+
+
 def main(argv=None) -> int:
     install_abort_handler()
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -179,6 +239,16 @@ def main(argv=None) -> int:
     p = sub.add_parser("report", help="table of the installed CG presets and the trend with n")
     p.add_argument("--dir", type=Path, help="also read presets from this folder")
     p.set_defaults(func=cmd_report)
+    u = sub.add_parser("unseen", help="an installed CG preset vs FS on a history it was not fitted to")
+    u.add_argument("--preset", required=True, help="installed CG preset, e.g. C30-CG2.5")
+    u.add_argument("--dir", type=Path, help="also read presets from this folder")
+    u.add_argument("--history", default="pure_shear", choices=("pure_shear", "uniaxial_tension", "unconfined_compression"))
+    u.add_argument("--max-strain", type=float, default=6e-4)
+    u.add_argument("--increments", type=int, default=24)
+    u.add_argument("--stop-after-peak", type=float, default=0.5)
+    u.add_argument("--rate", type=float, default=1e-5, help="explicit_strain_per_period (as the calibration)")
+    u.add_argument("--outdir", required=True)
+    u.set_defaults(func=cmd_unseen)
     c = sub.add_parser("critical-size", help="l_cr of a mix from one small FS RVE in tension; admissible n")
     c.add_argument("--mix", default="C30")
     c.add_argument("--material", help="FS material preset (default: the mix name)")

@@ -116,3 +116,20 @@ def test_update_is_pure_and_options_are_checked(ops):
         SolverOptions(method="explicit", compute_tangent=False, time_step_safety=1.5)
     with pytest.raises(InputError, match="explicit_strain_per_period"):
         SolverOptions(method="explicit", compute_tangent=False, explicit_strain_per_period=0.0)
+
+
+def test_pure_shear_path_is_elastic_shear_then_softens(ops):
+    """pure_shear: ε̄12 prescribed, other stresses 0. A small shear (1e-6) gives the elastic
+    solution Mandel σ6 = E6/S66 (S = C_el⁻¹); explicit and implicit peaks agree within 2 %."""
+    imp = PeriodicRVESolver(ops, MAT)
+    first = mixed.run_path(imp, mixed.pure_shear(1e-6, 1)).records[0]
+    s6 = np.sqrt(2.0) * 1e-6 / np.linalg.inv(imp.elastic_tangent)[5, 5]
+    ref = mixed.run_path(PeriodicRVESolver(ops, MAT), mixed.pure_shear(1e-3, 20), stop_after_peak=0.7)
+    exp = mixed.run_path(_explicit(ops), mixed.pure_shear(1e-3, 20), stop_after_peak=0.7)
+    peaks = [float(np.max(r.column("stress", 5))) / np.sqrt(2.0) for r in (ref, exp)]
+    print(f"\npure shear: first increment sigma12 {first.stress[5] / np.sqrt(2):.5f} vs elastic {s6 / np.sqrt(2):.5f} MPa; "
+          f"peak tau implicit {peaks[0]:.3f}, explicit {peaks[1]:.3f} MPa")
+    assert ref.completed and exp.completed and ref.stopped_by_rule and exp.stopped_by_rule
+    assert abs(first.stress[5] / s6 - 1.0) < 1e-8
+    assert float(np.max(np.abs(first.stress[:5]))) < 1e-7 * abs(first.stress[5])
+    assert abs(peaks[1] / peaks[0] - 1.0) < 0.02

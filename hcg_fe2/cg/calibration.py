@@ -55,7 +55,7 @@ __all__ = ["History", "RVEResponse", "Targets", "CalibrationSetup", "Calibration
 #: reinforced-concrete setting).
 DEFAULT_PARAMETERS = ("tensile_strength", "shear_tensile_strength_ratio", "tensile_characteristic_length")
 #: Loading histories the calibration knows (name → builder in ``hcg_fe2.rve.mixed``).
-HISTORY_TYPES = ("uniaxial_tension", "unconfined_compression")
+HISTORY_TYPES = ("uniaxial_tension", "unconfined_compression", "pure_shear")
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,9 @@ class History:
     """One loading history k of the RVE.
 
     Attributes:
-        type: ``"uniaxial_tension"`` or ``"unconfined_compression"``.
+        type: ``"uniaxial_tension"``, ``"unconfined_compression"`` or ``"pure_shear"`` (ε̄12,
+            other stresses 0: not a calibration history of the RC setting, used to check a CG
+            material on a history it was not fitted to).
         max_strain: magnitude of the controlled strain at the end of the path (–).
         increments: N_s, equal increments of the controlled strain.
         weight: w_k (normalized over the histories by the calibration).

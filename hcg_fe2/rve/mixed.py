@@ -8,7 +8,7 @@ Owns (docs/homogenization.md, 'Mixed control and loading paths'):
   solve itself (fluctuation system bordered by the macro rows), one pure ``update`` of the
   RVE from its committed state per increment;
 * :class:`LoadPhase` / :class:`LoadPath` — piecewise-linear loading programs, and the paths
-  :func:`uniaxial_tension`, :func:`unconfined_compression`, :func:`hydrostatic` and
+  :func:`uniaxial_tension`, :func:`unconfined_compression`, :func:`pure_shear`, :func:`hydrostatic` and
   :func:`triaxial` (hydrostatic to the confinement, then axial compression at constant
   lateral stress), compression negative;
 * :func:`run_path` — follows a path increment by increment, bisecting increments that fail and
@@ -212,6 +212,18 @@ def unconfined_compression(max_strain: float, increments: int, axis=0) -> LoadPa
                     [LoadPhase("compression", increments, _mask(a), d, np.zeros(6))], a)
 
 
+def pure_shear(max_strain: float, increments: int, plane: str = "xy") -> LoadPath:
+    """Shear strain ε̄_ab = λ max_strain (tensor component; Mandel E = √2 ε̄_ab) in the plane
+    ``plane`` (xy, yz or xz), all other stresses 0. Monitored: the Mandel component √2 σ̄_ab."""
+    comps = {"yz": 3, "zy": 3, "xz": 4, "zx": 4, "xy": 5, "yx": 5}
+    if not isinstance(plane, str) or plane.lower() not in comps:
+        raise InputError(f"plane = {plane!r} must be one of xy, yz, xz")
+    k = comps[plane.lower()]
+    d = np.zeros(6)
+    d[k] = np.sqrt(2.0) * require_positive("max_strain", max_strain)
+    return LoadPath("pure_shear", [LoadPhase("shear", increments, _mask(k), d, np.zeros(6))], k)
+
+
 def hydrostatic(increments: int, max_pressure: float | None = None,
                 max_strain: float | None = None) -> LoadPath:
     """Hydrostatic compression, by stress or by strain (give exactly one).
@@ -248,7 +260,7 @@ def triaxial(confinement: float, max_axial_strain: float, increments_hydrostatic
 
 
 PATHS = {"uniaxial_tension": uniaxial_tension, "unconfined_compression": unconfined_compression,
-         "hydrostatic": hydrostatic, "triaxial": triaxial}
+         "pure_shear": pure_shear, "hydrostatic": hydrostatic, "triaxial": triaxial}
 
 
 # ----------------------------------------------------------------------------------------------

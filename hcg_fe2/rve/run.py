@@ -44,13 +44,14 @@ SCHEMA = {
     "solver": Gone("[solver] is gone from RVE runs: give the RVE solver options as rve.solver (a table)"),
     "path": {"type": ANY, "axis": ANY, "increments": ANY, "max_strain": ANY, "max_pressure": ANY,
              "confinement": ANY, "max_axial_strain": ANY, "increments_hydrostatic": ANY,
-             "stop_after_peak": ANY, "max_cuts": ANY},
+             "plane": ANY, "stop_after_peak": ANY, "max_cuts": ANY},
     "output": {"plot": ANY, "progress_every": ANY},
 }
 
 _PATH_KEYS = {
     "uniaxial_tension": ({"max_strain", "increments"}, {"axis"}),
     "unconfined_compression": ({"max_strain", "increments"}, {"axis"}),
+    "pure_shear": ({"max_strain", "increments"}, {"plane"}),
     "hydrostatic": ({"increments"}, {"max_pressure", "max_strain"}),
     "triaxial": ({"confinement", "max_axial_strain", "increments_hydrostatic", "increments"}, {"axis"}),
 }
@@ -125,6 +126,8 @@ def build_path(p: dict):
         return mixed.uniaxial_tension(float(p["max_strain"]), p["increments"], axis)
     if kind == "unconfined_compression":
         return mixed.unconfined_compression(float(p["max_strain"]), p["increments"], axis)
+    if kind == "pure_shear":
+        return mixed.pure_shear(float(p["max_strain"]), p["increments"], p.get("plane", "xy"))
     if kind == "hydrostatic":
         return mixed.hydrostatic(p["increments"], max_pressure=p.get("max_pressure"), max_strain=p.get("max_strain"))
     return mixed.triaxial(float(p["confinement"]), float(p["max_axial_strain"]), p["increments_hydrostatic"],
