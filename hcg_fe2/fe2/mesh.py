@@ -10,7 +10,10 @@ partition-independent cell id).
 Surface names: surfaces on the planes of the bounding box are called ``xmin``, ``xmax``,
 ``ymin``, ``ymax``, ``zmin``, ``zmax`` (aliases ``bottom`` = ``zmin``, ``top`` = ``zmax``);
 any other surface is ``surface<k>`` (k = its gmsh tag). Several CAD faces on one plane share
-the name. Does not own the specimen CAD (``shapes``) nor the LDPM meshing (``gmsh_mesh``).
+the name. A :class:`SurfaceRegion` names the part of a surface whose facet midpoints lie in an
+axis-aligned box (supports and loading strips without contact plates, docs/fe2.md, "Partial
+surfaces"); :meth:`MacroMesh.add_region` registers it. Does not own the specimen CAD
+(``shapes``) nor the LDPM meshing (``gmsh_mesh``).
 """
 from __future__ import annotations
 
@@ -24,13 +27,70 @@ from hcg_fe2.geometry.gmsh_mesh import _gmsh_session
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MacroMesh", "build_macro_mesh", "PLANE_TAGS", "SURFACE_ALIASES"]
+__all__ = ["MacroMesh", "SurfaceRegion", "build_macro_mesh", "PLANE_TAGS", "SURFACE_ALIASES", "REGION_AXES"]
 
 #: Physical tags of the bounding-box planes.
 PLANE_TAGS = {"xmin": 1, "xmax": 2, "ymin": 3, "ymax": 4, "zmin": 5, "zmax": 6}
 #: Extra names of planes.
 SURFACE_ALIASES = {"bottom": "zmin", "top": "zmax"}
 _OTHER_TAG0 = 100
+#: Axes of a region box.
+REGION_AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class SurfaceRegion:
+    """The facets of a named surface whose midpoints lie in an axis-aligned box.
+
+    Attributes:
+        name: the name of the part (used like a surface name: bcs, reactions, history columns).
+        surface: the name of the parent surface (``bottom``, ``xmin``, ...).
+        bounds: ((axis 0..2, min, max), ...) in mm, one entry per restricted axis (min < max).
+        where: the configuration entry, for messages (e.g. ``bc.2.region``).
+    """
+
+    name: str
+    surface: str
+    bounds: tuple
+    where: str = "region"
+
+    @classmethod
+    def from_table(cls, name: str, surface: str, table, where: str) -> "SurfaceRegion":
+        """Parse ``{ x = [min, max], ... }`` (any of x, y, z; mm); InputError naming ``where``."""
+        if not isinstance(table, dict) or not table:
+            raise InputError(f"{where} = {table!r} must be a table of axis ranges, e.g. {{ x = [250.0, 350.0] }}")
+        bounds = []
+        for key, rng in table.items():
+            if key not in REGION_AXES:
+                raise InputError(f"{where}: unknown axis {key!r}; allowed: {', '.join(REGION_AXES)}")
+            ok = isinstance(rng, (list, tuple)) and len(rng) == 2 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in rng)
+            if not ok:
+                raise InputError(f"{where}.{key} = {rng!r} must be [min, max] in mm (two finite numbers)")
+            lo, hi = float(rng[0]), float(rng[1])
+            if not lo < hi:
+                raise InputError(f"{where}.{key} = [{lo:g}, {hi:g}]: min must be < max (mm)")
+            bounds.append((REGION_AXES.index(key), lo, hi))
+        return cls(str(name), str(surface), tuple(sorted(bounds)), where)
+
+    def describe(self) -> str:
+        return ", ".join(f"{REGION_AXES[a]} in [{lo:g}, {hi:g}]" for a, lo, hi in self.bounds)
+
+    def check_overlaps(self, bounds) -> None:
+        """InputError if the box misses the specimen's bounding box ``(lo, hi)`` on some axis."""
+        lo, hi = (np.asarray(b, float) for b in bounds)
+        for a, r0, r1 in self.bounds:
+            if r1 < lo[a] or r0 > hi[a]:
+                raise InputError(f"{self.where}.{REGION_AXES[a]} = [{r0:g}, {r1:g}] mm lies outside the specimen "
+                                 f"({REGION_AXES[a]} from {lo[a]:g} to {hi[a]:g} mm)")
+
+    def select(self, midpoints) -> np.ndarray:
+        """(k,) bool: which of (k, 3) facet midpoints lie in the box (bounds included)."""
+        x = np.asarray(midpoints, float).reshape(-1, 3)
+        inside = np.ones(x.shape[0], bool)
+        for a, lo, hi in self.bounds:
+            inside &= (x[:, a] >= lo) & (x[:, a] <= hi)
+        return inside
 
 
 @dataclass
@@ -52,6 +112,7 @@ class MacroMesh:
     element_size: float
     n_cells: int
     shape: dict = field(default_factory=dict)
+    regions: dict = field(default_factory=dict)
 
     def surface_tag(self, name: str) -> int:
         """Physical tag of a named surface; InputError listing the names otherwise."""
@@ -60,14 +121,62 @@ class MacroMesh:
         return int(self.surfaces[name])
 
     def surface_facets(self, name: str) -> np.ndarray:
-        """Local indices of the facets of a named surface (this rank)."""
+        """Local indices of the facets of a named surface or registered region (this rank)."""
+        if name in self.regions:
+            return self.regions[name][1]
         tag = self.surface_tag(name)
         return self.facet_tags.indices[self.facet_tags.values == tag]
+
+    def add_region(self, region: SurfaceRegion) -> int:
+        """Register a :class:`SurfaceRegion` under its name (collective); the global facet count.
+
+        Raises:
+            InputError (on every rank): the name is a surface name or another region's, the
+            parent surface is unknown, or no facet midpoint of the surface lies in the box.
+        """
+        from mpi4py import MPI
+
+        from dolfinx.mesh import compute_midpoints
+
+        if region.name in self.surfaces:
+            raise InputError(f"{region.where}: the name {region.name!r} is a surface of the mesh; choose another name")
+        if region.name in self.regions:
+            if self.regions[region.name][0] == region:
+                return int(self.regions[region.name][2])
+            raise InputError(f"{region.where}: the name {region.name!r} is already used by another region")
+        facets = self.surface_facets(region.surface)
+        msh = self.mesh
+        fdim = msh.topology.dim - 1
+        mid = compute_midpoints(msh, fdim, facets) if facets.size else np.zeros((0, 3))
+        # a facet may be seen by two ranks: count the facets of owned cells only, for the message
+        sel = facets[region.select(mid)].astype(np.int32)
+        owned = _owned_facets(msh, sel)
+        n_glob = int(msh.comm.allreduce(int(owned.size), op=MPI.SUM))
+        if n_glob == 0:
+            raise InputError(f"{region.where}: no facet of surface {region.surface!r} has its midpoint in "
+                             f"{region.describe()} (mm); widen the range (element size {self.element_size:g} mm)")
+        self.regions[region.name] = (region, sel, n_glob)
+        return n_glob
+
+    def describe_regions(self) -> dict:
+        """{name: {surface, box, facets}} of the registered regions (run.json)."""
+        return {name: {"surface": r.surface, "box_mm": {REGION_AXES[a]: [lo, hi] for a, lo, hi in r.bounds},
+                       "facets": int(n)} for name, (r, _, n) in self.regions.items()}
 
     def global_cell_index(self) -> np.ndarray:
         """(n_owned,) int64 partition-independent index of each owned cell (gmsh input order)."""
         n_own = self.mesh.topology.index_map(self.mesh.topology.dim).size_local
         return np.asarray(self.mesh.topology.original_cell_index[:n_own], np.int64)
+
+
+def _owned_facets(msh, facets) -> np.ndarray:
+    """The facets of a list that belong to an owned cell of this rank."""
+    tdim = msh.topology.dim
+    msh.topology.create_connectivity(tdim - 1, tdim)
+    f2c = msh.topology.connectivity(tdim - 1, tdim)
+    n_own = msh.topology.index_map(tdim).size_local
+    keep = [f for f in facets if f2c.links(int(f))[0] < n_own]
+    return np.asarray(keep, np.int32)
 
 
 def _classify_surfaces(gmsh, shape) -> dict:

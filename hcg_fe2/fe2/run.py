@@ -7,7 +7,9 @@ RVE table, ``hcg_fe2.rve.spec``), the load step (:class:`FE2Run`, a stepper of t
 output files of a run folder:
 
 * ``history.csv`` — one row per converged increment: load factor, mean displacement (mm) and
-  reaction force (N) of every loaded/supported surface, Newton iterations, attempts, final
+  reaction force (N) of every loaded/supported surface or surface part (``[[bc]]`` with a
+  ``region``: the facets of the surface whose midpoints lie in a box) and of every
+  ``[[output.monitor]]`` surface or part (displacement only is meaningful there), Newton iterations, attempts, final
   residual (N), active fraction, Gauss-point evaluations, wall time; with a ``[reinforcement]``
   table (smeared steel, ``hcg_fe2.fe2.reinforcement``) also ``steel.max_stress_MPa`` and
   ``steel.max_plastic_strain``;
@@ -32,7 +34,7 @@ import numpy as np
 from hcg_fe2.config import add_run_command, ANY
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
-from hcg_fe2.fe2.mesh import build_macro_mesh
+from hcg_fe2.fe2.mesh import build_macro_mesh, PLANE_TAGS, SURFACE_ALIASES, SurfaceRegion
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
 from hcg_fe2.fe2.regularization import cell_sizes, check_regularization, length_scale_factors
@@ -57,13 +59,14 @@ SCHEMA = {
     "material": {"model": ANY, "adaptive": ANY, "threshold": ANY, "E": ANY, "nu": ANY, "k0": ANY, "p": ANY,
                  "tangent": ANY, "regularization": ANY,
                  "rve": ANY},  # the RVE table, checked by RVESpec.from_table
-    "bc": [{"surface": ANY, "ux": ANY, "uy": ANY, "uz": ANY}],
+    "bc": [{"surface": ANY, "region": ANY, "name": ANY, "ux": ANY, "uy": ANY, "uz": ANY}],
     "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
              "easy_iterations": ANY},
     "newton": {"rtol": ANY, "atol": ANY, "stol": ANY, "max_iterations": ANY, "divergence_factor": ANY,
                "rate_floor": ANY},
     "reinforcement": ANY,  # the table of the discrete runs (docs/reinforcement.md), smeared: docs/fe2.md
     "output": {"fields_every": ANY, "checkpoint_every": ANY, "xdmf": ANY,
+               "monitor": [{"surface": ANY, "region": ANY, "name": ANY}],
                "plot": {"x": ANY, "y": ANY, "x_scale": ANY, "y_scale": ANY, "x_label": ANY, "y_label": ANY}},
 }
 _STEP_KEYS = ("max_cutbacks", "cutback_factor", "grow_factor", "easy_iterations")
@@ -98,11 +101,55 @@ def _rve_spec(mcfg: dict) -> RVESpec:
     return spec
 
 
+def _region_of(item: dict, where: str, default_name: str) -> SurfaceRegion | None:
+    """The :class:`SurfaceRegion` of a ``[[bc]]`` / ``[[output.monitor]]`` entry (None without ``region``)."""
+    if "region" not in item:
+        if "name" in item:
+            raise InputError(f"{where}.name needs a {where}.region (a whole surface is called by its own name)")
+        return None
+    name = item.get("name", default_name)
+    if not isinstance(name, str) or not name or any(c in name for c in ".,= "):
+        raise InputError(f"{where}.name = {name!r} must be a non-empty name without '.', ',', '=' or spaces")
+    if name in PLANE_TAGS or name in SURFACE_ALIASES or name.startswith("surface"):
+        raise InputError(f"{where}.name = {name!r} is a surface name; choose another name for the part")
+    return SurfaceRegion.from_table(name, str(item["surface"]), item["region"], f"{where}.region")
+
+
+def _parse_regions(cfg: dict) -> list:
+    """Every :class:`SurfaceRegion` of the [[bc]] and [[output.monitor]] entries (one per name)."""
+    out: dict = {}
+    entries = [(f"bc.{i}", item, f"bc{i}") for i, item in enumerate(cfg["bc"])]
+    entries += [(f"output.monitor.{i}", item, f"monitor{i}")
+                for i, item in enumerate(cfg.get("output", {}).get("monitor", []))]
+    for where, item, default in entries:
+        if "surface" not in item:
+            raise InputError(f"{where} needs a 'surface' (e.g. bottom, top, xmin, ...)")
+        r = _region_of(item, where, default)
+        if r is None:
+            continue
+        old = out.get(r.name)
+        if old is not None and (old.surface, old.bounds) != (r.surface, r.bounds):
+            raise InputError(f"{where}.name = {r.name!r} is used by {old.where} for another surface part")
+        out.setdefault(r.name, r)
+    return list(out.values())
+
+
+def _monitors(cfg: dict) -> list:
+    """Names of the ``[[output.monitor]]`` parts (mean displacement reported in history.csv)."""
+    out = []
+    for i, item in enumerate(cfg.get("output", {}).get("monitor", [])):
+        r = _region_of(item, f"output.monitor.{i}", f"monitor{i}")
+        out.append(str(item["surface"]) if r is None else r.name)
+    return out
+
+
 def _parse_bc(cfg: dict) -> list:
     out = []
     for i, item in enumerate(cfg["bc"]):
         if "surface" not in item:
             raise InputError(f"bc[{i}] needs a 'surface' (e.g. bottom, top, xmin, ...)")
+        region = _region_of(item, f"bc.{i}", f"bc{i}")
+        surface = str(item["surface"]) if region is None else region.name
         comps = [k for k in COMPONENTS if k in item]
         if not comps:
             raise InputError(f"bc[{i}] prescribes no component; use some of ux, uy, uz")
@@ -118,7 +165,7 @@ def _parse_bc(cfg: dict) -> list:
                     value, load = float(v), 0.0
                 except (TypeError, ValueError):
                     raise InputError(f"bc[{i}].{k} = {v!r} must be a number (mm) or {{value = .., load = ..}}") from None
-            out.append(Dirichlet(str(item["surface"]), COMPONENTS[k], value, load))
+            out.append(Dirichlet(surface, COMPONENTS[k], value, load))
     if not any(d.load != 0.0 for d in out):
         raise InputError("no bc has a 'load' (displacement per unit load factor): nothing drives the test")
     return out
@@ -176,6 +223,10 @@ def _validate(cfg: dict) -> None:
         raise InputError(f"material.threshold = {thr!r} must be a number > 0 (≤ 1 to activate before the elastic limit)")
     if "reinforcement" in cfg:
         check_table(cfg["reinforcement"], make_shape(m.get("shape", "prism"), m.get("size")).bounds())
+    bounds = make_shape(m.get("shape", "prism"), m.get("size")).bounds()
+    for r in _parse_regions(cfg):
+        r.check_overlaps(bounds)
+    _monitors(cfg)
     _parse_bc(cfg)
     _load_path(cfg)
     NewtonOptions.from_dict(cfg.get("newton", {}))
@@ -243,8 +294,12 @@ class FE2Run:
         m = cfg["mesh"]
         self.shape = make_shape(m.get("shape", "prism"), m.get("size"))
         self.macro_mesh = build_macro_mesh(self.shape, float(m["element_size"]), comm)
+        for region in _parse_regions(cfg):
+            self.macro_mesh.add_region(region)   # collective; InputError naming bc.<i>.region if empty
         self.bcs = _parse_bc(cfg)
-        self.problem = MacroProblem(self.macro_mesh, build_material_factory(cfg, self.macro_mesh), self.bcs)
+        reported = list(dict.fromkeys([d.surface for d in self.bcs] + _monitors(cfg)))
+        self.problem = MacroProblem(self.macro_mesh, build_material_factory(cfg, self.macro_mesh), self.bcs,
+                                    reaction_surfaces=reported)
         self.setup_time = time.perf_counter() - t0
         self.path, self.steps_per_segment = _load_path(cfg)
         self.solver = IncrementalSolver(
@@ -385,7 +440,8 @@ class FE2Run:
         return {"completed": completed, "stopped": getattr(self, "stopped", None),
                 "ranks": self.comm.size,
                 "mesh": {"cells": self.macro_mesh.n_cells, "element_size_mm": self.macro_mesh.element_size,
-                         "surfaces": self.macro_mesh.surfaces, "shape": self.macro_mesh.shape},
+                         "surfaces": self.macro_mesh.surfaces, "regions": self.macro_mesh.describe_regions(),
+                         "shape": self.macro_mesh.shape},
                 "material": self.problem.material.name, "statistics": stats,
                 "steps": len(s.records), "load_factor": s.load_factor, "attempts": s.total_attempts,
                 "cutbacks": s.total_cutbacks, "setup_time_s": self.setup_time,
