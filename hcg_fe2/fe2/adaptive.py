@@ -168,6 +168,16 @@ class AdaptiveMaterial(GaussPointMaterial):
             a = comm.allreduce(a, op=MPI.SUM)
         return float(a[0] / a[1]) if a[1] > 0 else 0.0
 
+    def max_indicator(self, comm=None) -> float:
+        """Largest committed indicator (history, since the start) of the points (over all ranks
+        when ``comm`` is given); a point is active once it exceeded the threshold."""
+        m = float(self._state["indicator"].max()) if self.n_points else 0.0
+        if comm is not None:
+            from mpi4py import MPI
+
+            m = comm.allreduce(m, op=MPI.MAX)
+        return m
+
     def cell_fields(self) -> dict:
         out = dict(self.inner.cell_fields())
         out["active"] = self._state["active"].astype(float)

@@ -292,6 +292,8 @@ class ReinforcedMaterial(GaussPointMaterial):
         super().__init__(concrete.n_points, concrete.global_index)
         if hasattr(concrete, "active_fraction"):
             self.active_fraction = concrete.active_fraction
+        if hasattr(concrete, "max_indicator"):
+            self.max_indicator = concrete.max_indicator
 
     def _initial_state(self, n):
         K = self.steel.n_slots

@@ -10,7 +10,8 @@ output files of a run folder:
   reaction force (N) of every loaded/supported surface or surface part (``[[bc]]`` with a
   ``region``: the facets of the surface whose midpoints lie in a box) and of every
   ``[[output.monitor]]`` surface or part (displacement only is meaningful there), Newton iterations, attempts, final
-  residual (N), active fraction, Gauss-point evaluations, wall time; with a ``[reinforcement]``
+  residual (N), active fraction, Gauss-point evaluations, wall time, with adaptive RVEs the
+  largest activation indicator so far (``max_indicator``; > threshold: some RVE active); with a ``[reinforcement]``
   table (smeared steel, ``hcg_fe2.fe2.reinforcement``) also ``steel.max_stress_MPa`` and
   ``steel.max_plastic_strain``;
 * ``run.json`` — config, mesh, material and RVE statistics (summed over ranks), timers,
@@ -315,6 +316,9 @@ class FE2Run:
             self.columns += [f"{name}.{k}_N" for k in ("Fx", "Fy", "Fz")]
         self.columns += ["newton_iterations", "attempts", "residual_N", "active_fraction", "evaluations",
                          "wall_time_s"]
+        self._indicator = getattr(self.problem.material, "max_indicator", None)
+        if self._indicator is not None:
+            self.columns.append("max_indicator")
         self._steel = getattr(self.problem.material, "steel_history", None)
         if self._steel is not None:
             self.columns += list(self._steel())
@@ -340,6 +344,8 @@ class FE2Run:
             row += list(disp[name]) + list(react[name])
         row += [rec.iterations, rec.attempts, rec.residuals[-1] if rec.residuals else 0.0, rec.active_fraction,
                 rec.evaluations, self._elapsed0 + time.perf_counter() - self._t_start]
+        if self._indicator is not None:
+            row.append(self._indicator(self.comm))
         if self._steel is not None:
             row += list(self._steel(self.comm).values())
         n_act = ("-" if rec.active_fraction != rec.active_fraction else
