@@ -140,6 +140,7 @@ def plot(out: Path, fe2: dict, hist: dict, elastic: dict | None, discrete, title
     bx.plot(hist["step"], hist["active_fraction"], "o-", ms=3)
     bx.set_xlabel("macro increment")
     bx.set_ylabel("active fraction of RVEs")
+    bx.set_ylim(-0.02, max(0.1, 1.1 * float(np.max(hist["active_fraction"]))))
     bx.grid(alpha=0.3)
     fig.tight_layout()
     with atomic_path(out / "load_deflection.png") as tmp:

@@ -122,12 +122,44 @@ def check_cg_verification(out: Path) -> None:
     assert (out / "cylinder.png").stat().st_size > 0
 
 
+def check_fe2_beam(out: Path) -> None:
+    """FE² of the deep beam B10 in the elastic range (h = 95 mm, plate displacement 0.04 mm in 2
+    increments): no RVE is active and none was solved, the largest activation indicator grows
+    linearly with the load (ratio 2 between the increments, 1e-9) and stays below the threshold
+    (measured 0.723 < 0.8); the load–deflection curve is linear (secant slopes equal, 1e-9) and
+    equals the FE² solution with the RVE's homogenized elastic tangent at every point (1e-9,
+    measured 2e-13). The slope is 1.45 × the Timoshenko stiffness of the transformed section with
+    E = 1/S₁₁ of the RVE tangent: the macro model is stiffer than beam theory by the P1 elements
+    (5 over the depth), by the 100 mm bilateral support strips (+16–18 % measured, docs/fe2.md
+    "Partial surfaces") and by the deep-beam effects beam theory leaves out; the band 1.2–1.7
+    checks that the slope is this beam's (modulus, section, span, steel), not a bound."""
+    s = json.loads((out / "summary.json").read_text())
+    h = read_fe2_history(out / "fe2_cg" / "history.csv")
+    load = h["support_left.Fz_N"] + h["support_right.Fz_N"]
+    defl = -h["midspan.uz_mm"]
+    ref = read_fe2_history(out / "elastic_reference" / "history.csv")
+    ref_load = ref["support_left.Fz_N"] + ref["support_right.Fz_N"]
+    print(f"B10 FE² quick: loads {load / 1e3} kN at {defl} mm, max indicator {h['max_indicator']}, "
+          f"FE²/elastic {load / ref_load}, slope/Timoshenko {s['slope_over_timoshenko']:.3f}")
+    assert s["quick"] is True and s["completed"] and s["steps"] == 2
+    assert np.all(h["active_fraction"] == 0.0) and s["rve_solves"] == 0
+    assert np.all(h["max_indicator"] < s["threshold"])
+    assert abs(h["max_indicator"][1] / h["max_indicator"][0] - 2.0) < 1e-9
+    secant = load / defl
+    assert abs(secant[1] / secant[0] - 1.0) < 1e-9
+    assert np.all(np.abs(load / ref_load - 1.0) < 1e-9)
+    assert 1.2 < s["slope_over_timoshenko"] < 1.7
+    assert (out / "load_deflection.png").stat().st_size > 0
+    assert (out / "fe2_cg" / "fields.xdmf").is_file()
+
+
 CASES = {
     "geometry": DemoCase("demo_geometry.py", check_geometry),
     "fe2_prism": DemoCase("demo_fe2_prism.py", check_fe2_prism),
     "discrete_benchmarks": DemoCase("demo_discrete_benchmarks.py", check_discrete_benchmarks),
     "deep_beam": DemoCase("demo_deep_beam.py", check_deep_beam),
     "cg_verification": DemoCase("demo_cg_verification.py", check_cg_verification),
+    "fe2_beam": DemoCase("demo_fe2_beam.py", check_fe2_beam),
 }
 
 

@@ -129,3 +129,36 @@ def test_rve_pool_seeds_from_global_cells_rank_independent():
         print(f"active {int(world['active'].sum())}/{n_cells}, RVE solves {int(world['rve_solves'].sum())}")
 
     _on_rank0(check)
+
+
+@pytest.mark.mpi
+def test_region_bcs_and_smeared_steel_history_rank_independent(tmp_path_factory):
+    """The runner with partial-surface bcs (end-face pin band, top loading strip), a monitored
+    part and a smeared bar: the history (strip reaction, mid-span deflection, steel stress) of
+    WORLD equals that of one rank (1e-9), and the region facet counts agree."""
+    import json
+
+    from hcg_fe2.fe2.run import read_history, resolve_config, run
+    from tests.test_fe2_regions import beam_config
+
+    base = WORLD.bcast(str(tmp_path_factory.mktemp("regions_mpi")) if WORLD.rank == 0 else None, root=0)
+    cfg = beam_config(25.0)
+    cfg["load"]["steps"] = 2
+    cfg["reinforcement"] = {"bar": [{"start": [10.0, 25.0, 20.0], "end": [490.0, 25.0, 20.0], "diameter": 12.0,
+                                     "yield_stress": 500.0}]}
+    run(resolve_config(config=cfg), f"{base}/world", WORLD)
+    if WORLD.rank == 0:
+        run(resolve_config(config=cfg), f"{base}/self", MPI.COMM_SELF)
+
+    def check():
+        a, b = read_history(f"{base}/world/history.csv"), read_history(f"{base}/self/history.csv")
+        for key in ("load.Fz_N", "midspan.uz_mm", "xmin.Fz_N", "steel.max_stress_MPa"):
+            d = np.abs(a[key] - b[key]).max() / np.abs(b[key]).max()
+            assert d < 1e-9, (key, d)
+        assert b["steel.max_stress_MPa"][-1] > 0.0
+        ra = json.loads(open(f"{base}/world/run.json").read())["mesh"]["regions"]
+        rb = json.loads(open(f"{base}/self/run.json").read())["mesh"]["regions"]
+        assert ra == rb, (ra, rb)
+        print(f"regions {rb}; steel {b['steel.max_stress_MPa'][-1]:.3f} MPa on {WORLD.size} and 1 rank(s)")
+
+    _on_rank0(check)

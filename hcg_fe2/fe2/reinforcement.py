@@ -419,7 +419,9 @@ class ReinforcedMaterial(GaussPointMaterial):
         if comm is not None:
             from mpi4py import MPI
 
-            vals = comm.allreduce(vals, op=MPI.MAX)
+            out = np.empty_like(vals)
+            comm.Allreduce(vals, out, op=MPI.MAX)   # element-wise (the pickled allreduce cannot max arrays)
+            vals = out
         return {"steel.max_stress_MPa": float(vals[0]), "steel.max_plastic_strain": float(vals[1])}
 
     def statistics(self) -> dict:
