@@ -9,7 +9,16 @@ a tension path into the softening range with the FE² pattern — three trials p
 fifth increment one reverted attempt first — and prints the resident memory every ten increments
 for each backend, then the growth from increment 10 to the last one.
 
-Usage: ``.venv/bin/python benchmarks/bench_rve_memory.py [--rves 16] [--increments 50]``
+``--per-rve`` measures instead what one RVE costs in memory with and without
+``keep_factorization`` (the LU of a damaged RVE's tangent kept between increments, or not):
+``--rves`` solvers of one geometry are built, taken into the damaged range in ``--increments``
+uniaxial-strain increments, and the RSS growth per RVE is printed for construction, the damaged
+trial state and the commit, with the mean time and corrections per RVE increment.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_rve_memory.py [--rves 16] [--increments 50]
+    .venv/bin/python benchmarks/bench_rve_memory.py --per-rve --mix C30 --coarsen 2.5 --box 250 --rves 50 --increments 4
 """
 from __future__ import annotations
 
@@ -55,12 +64,67 @@ def drive(backend: str, n_rves: int, increments: int, ops, material) -> list:
     return out
 
 
+def per_rve(ops, material, n_rves: int, increments: int, keep: bool) -> dict:
+    """RSS growth per RVE (MB) and mean cost per RVE increment, for one ``keep_factorization``."""
+    shared = PeriodicRVESolver(ops, material)
+    r0 = rss_mb()
+    solvers = [PeriodicRVESolver(ops, material, SolverOptions(keep_factorization=keep), workspace=shared.ws)
+               for _ in range(n_rves)]
+    r1 = rss_mb()
+    t0 = time.perf_counter()
+    iters = 0
+    r2 = r3 = r1
+    for k in range(1, increments + 1):
+        target = np.zeros(6)
+        target[0] = 1.2e-4 * k / increments          # uniaxial strain past the elastic limit
+        for s in solvers:
+            r = s.update(target)
+            if not r.converged:
+                raise RuntimeError(f"RVE increment {k} did not converge: {r.status.reason}")
+            iters += r.iterations
+        r2 = rss_mb()
+        for s in solvers:
+            s.advance()
+        r3 = rss_mb()
+    dt = time.perf_counter() - t0
+    n = n_rves * increments
+    del solvers
+    return {"construct": (r1 - r0) / n_rves, "trial": (r2 - r1) / n_rves, "total": (r3 - r0) / n_rves,
+            "time": dt / n, "corrections": iters / n}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rves", type=int, default=16)
     ap.add_argument("--increments", type=int, default=50)
     ap.add_argument("--box", type=float, default=50.0)
+    ap.add_argument("--per-rve", action="store_true", help="memory per RVE with and without keep_factorization")
+    ap.add_argument("--mix", default="benchmark")
+    ap.add_argument("--material", default=None, help="facet preset (default: A for the benchmark mix, else the mix)")
+    ap.add_argument("--coarsen", type=float, default=1.0, help="coarse-graining factor of the mix (CG RVE)")
+    ap.add_argument("--keep", choices=("true", "false"), help=argparse.SUPPRESS)   # one setting (child process)
     a = ap.parse_args(argv)
+    if a.per_rve and a.keep is None:     # each setting in a fresh process: freed memory is not reused
+        import subprocess
+        import sys
+
+        args = [sys.executable, __file__] + list(sys.argv[1:] if argv is None else argv)
+        for keep in ("true", "false"):
+            subprocess.run(args + ["--keep", keep], check=True)
+        return 0
+    if a.per_rve:
+        mix = mix_from_config(a.mix)
+        mix = mix.coarsened(a.coarsen) if a.coarsen != 1.0 else mix
+        ops = RVEOperators(generate_periodic_rve(mix, a.box, 0))
+        material = material_from_config(a.material or ("A" if a.mix == "benchmark" else a.mix))
+        print(f"{a.rves} RVEs: mix {a.mix} × {a.coarsen:g}, L = {a.box:g} mm, {ops.n_dofs} DOFs, {ops.n_facets} facets, "
+              f"K nnz {ops.nnz}; {a.increments} uniaxial-strain increments to 1.2e-4", flush=True)
+        for keep in (a.keep == "true",):
+            m = per_rve(ops, material, a.rves, a.increments, keep)
+            print(f"keep_factorization = {str(keep).lower():5s}: per RVE {m['construct']:.2f} MB built, "
+                  f"+{m['trial']:.2f} MB damaged trial, {m['total']:.2f} MB in all after the commits; "
+                  f"{m['time'] * 1e3:.0f} ms and {m['corrections']:.1f} corrections per RVE increment", flush=True)
+        return 0
     ops = RVEOperators(generate_periodic_rve(mix_from_config("benchmark"), a.box, 0))
     material = material_from_config("A")
     print(f"{a.rves} RVEs of {ops.n_dofs // 6} particles (benchmark mix, L = {a.box:g} mm), {a.increments} increments, "
