@@ -26,6 +26,8 @@
 # core-hours, the CG gain FS core-hours / CG core-hours, particle and facet counts); the table is
 # also printed. ``--fs-steps N`` stops the FS runs after N steps and projects their cost from the
 # measured step rate (the gain is then marked as projected).
+# ``--include RUN_FOLDER`` adds a finished run of an earlier invocation (e.g. an FS run made on
+# its own) to the comparison and the plot.
 #
 # ``--quick``: the CG cylinder, one seed, loaded to ε ≈ 5e-4 (elastic) — under a minute on one
 # core; the test checks the elastic slope against E·A/H and the balance of the two plates.
@@ -78,6 +80,9 @@ def parse_args(argv=None):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (all runs)")
     p.add_argument("--outdir", default=None, help="default results/demo_cg_verification_<mix>_n<n>")
     p.add_argument("--quick", action="store_true", help="CG cylinder, one seed, elastic part only")
+    p.add_argument("--include", action="append", default=[], metavar="RUN_FOLDER",
+                   help="a finished run folder <test>_<model>_s<seed> of an earlier invocation (same mix and n) "
+                        "to add to the comparison and plot instead of running it again (repeatable)")
     args = p.parse_args(argv)
     if not args.n > 1.0:
         raise InputError(f"--n = {args.n} must be > 1 (the coarse-graining factor)")
@@ -277,6 +282,14 @@ def main(argv=None) -> int:
     if warning and comm.rank == 0:
         print(warning, flush=True)
     out = Path(args.outdir or f"results/demo_cg_verification_{args.mix}_n{args.n:g}")
+    included = {}
+    for d in args.include:
+        folder = Path(d)
+        parts = folder.name.split("_")
+        if len(parts) != 3 or parts[0] not in TESTS or parts[1] not in ("fs", "cg") or not parts[2].startswith("s") \
+                or not (folder / "run.json").is_file() or not (folder / "history.csv").is_file():
+            raise InputError(f"--include {d}: not a run folder <test>_<model>_s<seed> with run.json and history.csv")
+        included[(parts[0], parts[1], int(parts[2][1:]))] = folder
     seeds = [args.seed + k for k in range(realizations)]
     configs = {(t, m, s): run_config(t, m, args.mix, args.n, s, material, overrides)
                for t in tests for m in models for s in seeds}  # all validated before any work
@@ -300,6 +313,16 @@ def main(argv=None) -> int:
                     s["model"] = model
                     summary["tests"][test]["runs"][name] = s
                     per_model.setdefault(model, []).append(s)
+        for (t, model, seed), folder in sorted(included.items()):
+            if t != test or (model, seed) in folders:
+                continue
+            folders[(model, seed)] = folder
+            if comm.rank == 0:
+                info = json.loads((folder / "run.json").read_text())
+                s = run_summary(test, folder, int(info["ranks"]), float(info["wall_time_s"]))
+                s["model"], s["included_from"] = model, str(folder)
+                summary["tests"][test]["runs"][folder.name] = s
+                per_model.setdefault(model, []).append(s)
         if comm.rank == 0:
             summary["tests"][test]["comparison"] = compare(per_model)
             plot_test(out, test, folders, f"{test}: {args.mix} FS vs CG n = {args.n:g} ({label})")
