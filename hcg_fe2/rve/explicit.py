@@ -73,9 +73,11 @@ class ExplicitIncrement:
         options: ``SolverOptions`` (``explicit_strain_per_period``, ``damping_ratio``, ``time_step_safety``,
             ``stress_tolerance``, ``max_iterations``).
         stress_ref: σt, MPa (scale of the stress tolerance).
+        buffers: two ``FacetState`` scratch states of the RVE's facets (the solver's own), or None.
     """
 
-    def __init__(self, ops, params, elastic_tangent, e0: float, alpha: float, options, stress_ref: float):
+    def __init__(self, ops, params, elastic_tangent, e0: float, alpha: float, options, stress_ref: float,
+                 buffers=None):
         self.ops = ops
         self.params = params
         self.options = options
@@ -117,7 +119,7 @@ class ExplicitIncrement:
                                    damping=2.0 * float(options.damping_ratio) * omega_1,
                                    steps_per_period=2.0 * math.pi / omega_1 / dt,
                                    affine_stiffness=ws.k_mm.copy() / ops.volume)
-        self.buffers = (FacetState.zeros(nf), FacetState.zeros(nf))
+        self.buffers = buffers if buffers is not None else (FacetState.zeros(nf), FacetState.zeros(nf))
 
     # ------------------------------------------------------------------ evaluation
     def _assemble(self, stress, tangent, dstress_dvol, want_k=False, want_macro=False) -> None:
