@@ -297,6 +297,8 @@ def main(argv=None) -> int:
                "surface_spacing_factor": SURFACE_SPACING_FACTOR, "quick": bool(args.quick),
                "command": "demos/demo_cg_verification.py " + " ".join(argv if argv is not None else []),
                "ranks": comm.size, "versions": versions(), "tests": {}}
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)   # also when every run is --include'd
     for test in tests:
         folders, per_model = {}, {}
         summary["tests"][test] = {"runs": {}}
