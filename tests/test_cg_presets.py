@@ -199,6 +199,8 @@ def test_study_install_and_report(tmp_path, capsys, monkeypatch):
     study = _study()
     root = tmp_path / "root"
     monkeypatch.setenv(CG_MATERIALS_ENV, str(root))
+    # only this test's presets: the shipped folder (C30-CG2.5, C35-CG2.5, ...) is left out
+    monkeypatch.setattr("hcg_fe2.ldpm.material.CG_MATERIALS_DIR", tmp_path / "no_shipped_presets")
     assert study.main(["install", str(fake_run(tmp_path / "r25")), "--dest", str(root)]) == 0   # name from the mix
     half = {k: 0.5 * v for k, v in IDENTIFIED.items()}
     assert study.main(["install", str(fake_run(tmp_path / "r5", n=5.0, box=500.0, identified=half)), "--dest",
