@@ -37,8 +37,6 @@ from hcg_fe2.errors import InputError
 from hcg_fe2.ldpm.facet_law import FacetState
 from hcg_fe2.ldpm.mandel import mandel_from_tensor
 from hcg_fe2.rve.facet_update import update_rve_facets
-from hcg_fe2.rve.operators import (Assembly, FacetResponse, SparsePattern, VolumetricDerivatives,
-                                   assemble_rve)
 
 
 @dataclass(frozen=True)
@@ -74,10 +72,11 @@ class ExplicitIncrement:
             ``stress_tolerance``, ``max_iterations``).
         stress_ref: σt, MPa (scale of the stress tolerance).
         buffers: two ``FacetState`` scratch states of the RVE's facets (the solver's own), or None.
+        workspace: the solver's ``Workspace`` (a private one if None).
     """
 
     def __init__(self, ops, params, elastic_tangent, e0: float, alpha: float, options, stress_ref: float,
-                 buffers=None):
+                 buffers=None, workspace=None):
         self.ops = ops
         self.params = params
         self.options = options
@@ -92,17 +91,13 @@ class ExplicitIncrement:
         if not np.all(self.mass > 0.0):
             raise InputError("explicit RVE increments need positive particle masses and inertias")
         self.node_mass = np.ascontiguousarray(mass[:, 0])
-        self.pattern = SparsePattern(ops.block_offset, ops.indptr, np.zeros(ops.n_dofs, dtype=np.bool_),
-                                     ops.diag_pos, np.zeros(0, dtype=np.int64))
-        ws = ops.workspace()
+        self.pattern = ops.free_pattern()
+        ws = ops.workspace() if workspace is None else workspace
         self.ws = ws
         nf = ops.n_facets
-        tangent = np.zeros((nf, 3, 3))
-        tangent[:, 0, 0] = e0
-        tangent[:, 1, 1] = alpha * e0
-        tangent[:, 2, 2] = alpha * e0
         ops.kinematics(np.zeros(ops.n_dofs), np.zeros(6), ws)
-        self._assemble(np.zeros((nf, 3)), tangent, np.zeros((nf, 3)), want_k=True, want_macro=True)
+        ops.assemble(np.zeros((nf, 3)), ops.elastic_facet_tangent(e0, alpha), np.zeros((nf, 3)), ws, True, True,
+                     self.pattern)
         k = ops.csc(ws.k_data.copy())
         s = 1.0 / np.sqrt(self.mass)
         rows = (abs(k) @ s) * s                      # Σ_j |K_ij| / √(m_i m_j)
@@ -122,18 +117,12 @@ class ExplicitIncrement:
         self.buffers = buffers if buffers is not None else (FacetState.zeros(nf), FacetState.zeros(nf))
 
     # ------------------------------------------------------------------ evaluation
-    def _assemble(self, stress, tangent, dstress_dvol, want_k=False, want_macro=False) -> None:
-        ops, ws = self.ops, self.ws
-        assemble_rve(want_k, want_macro, FacetResponse(stress, tangent, dstress_dvol), ops.facet_geometry(),
-                     VolumetricDerivatives(ws.deps_dx, ws.deps_de), self.pattern,
-                     Assembly(ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm, ws.sigma_full, ws.force_scale))
-
     def _evaluate(self, q, e, start: FacetState, out: FacetState) -> np.ndarray:
         """Facets from ``start`` into ``out`` at (q, E); internal forces into ws.residual; returns σ."""
         ops, ws = self.ops, self.ws
         ops.kinematics(q, e, ws, derivatives=False)
         update_rve_facets(self.params, ws.strain, ws.eps_v, ops.length, ops.area, start, out)
-        self._assemble(out.stress, ws.tangent, ws.dstress_dvol)
+        ops.assemble(out.stress, ws.tangent, ws.dstress_dvol, ws, False, False, self.pattern)
         return mandel_from_tensor(0.5 * (ws.sigma_full + ws.sigma_full.T)) / ops.volume
 
     # ------------------------------------------------------------------ one increment

@@ -704,10 +704,14 @@ class RVEOperators:
         np.take(ws.eps_v_tet, self.facet_tet, out=ws.eps_v)
 
     def assemble(self, stress, tangent, dstress_dvol, ws: "Workspace", want_k: bool,
-                 want_macro: bool) -> None:
-        """Residual (and tangent blocks) into ``ws`` from facet tractions and tangents."""
+                 want_macro: bool, pattern: SparsePattern | None = None) -> None:
+        """Residual (and tangent blocks) into ``ws`` from facet tractions and tangents.
+
+        ``pattern``: another fixed-DOF set on the same sparsity (default :meth:`sparse_pattern`;
+        :meth:`free_pattern` fixes nothing)."""
         assemble_rve(want_k, want_macro, FacetResponse(stress, tangent, dstress_dvol), self.facet_geometry(),
-                     VolumetricDerivatives(ws.deps_dx, ws.deps_de), self.sparse_pattern(),
+                     VolumetricDerivatives(ws.deps_dx, ws.deps_de),
+                     self.sparse_pattern() if pattern is None else pattern,
                      Assembly(ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm, ws.sigma_full, ws.force_scale))
 
     def facet_geometry(self) -> FacetGeometry:
@@ -720,6 +724,19 @@ class RVEOperators:
     def sparse_pattern(self) -> SparsePattern:
         """The K_ff pattern and fixed DOFs as one record for the kernels."""
         return SparsePattern(self.block_offset, self.indptr, self.is_fixed, self.diag_pos, self.fixed_entries)
+
+    def free_pattern(self) -> SparsePattern:
+        """The K_ff pattern with no fixed DOF (the singular K of the periodic cell)."""
+        return SparsePattern(self.block_offset, self.indptr, np.zeros(self.n_dofs, dtype=np.bool_),
+                             self.diag_pos, np.zeros(0, dtype=np.int64))
+
+    def elastic_facet_tangent(self, e0: float, alpha: float) -> np.ndarray:
+        """(F, 3, 3) elastic facet tangents diag(E0, α E0, α E0), MPa."""
+        tangent = np.zeros((self.n_facets, 3, 3))
+        tangent[:, 0, 0] = e0
+        tangent[:, 1, 1] = alpha * e0
+        tangent[:, 2, 2] = alpha * e0
+        return tangent
 
     # ------------------------------------------------------------------ elastic operators
     def elastic(self, material, backend: str = "auto") -> ElasticOperators:
@@ -735,10 +752,7 @@ class RVEOperators:
         if key not in self._elastic:
             ws = self.workspace()
             nf = self.n_facets
-            tangent = np.zeros((nf, 3, 3))
-            tangent[:, 0, 0] = e0
-            tangent[:, 1, 1] = alpha * e0
-            tangent[:, 2, 2] = alpha * e0
+            tangent = self.elastic_facet_tangent(e0, alpha)
             zero = np.zeros(self.n_dofs)
             self.kinematics(zero, np.zeros(6), ws)
             self.assemble(np.zeros((nf, 3)), tangent, np.zeros((nf, 3)), ws, True, True)

@@ -415,7 +415,8 @@ class PeriodicRVESolver:
         if self.options.method == "explicit":
             self._explicit = ExplicitIncrement(ops, self.params, el.tangent, self._e0,
                                                float(material.shear_normal_coupling), self.options,
-                                               self._stress_ref, buffers=self._buffers)
+                                               self._stress_ref, buffers=self._buffers,
+                                               workspace=self.ws)
         self.stats = {"updates": 0, "iterations": 0, "factorizations": 0}
 
     # ------------------------------------------------------------------ public API
