@@ -562,6 +562,25 @@ class ElasticOperators:
 # operators
 # ----------------------------------------------------------------------------------------------
 
+@numba.njit(cache=True)
+def _assemble_rve_arrays(want_k, want_macro, stress, tangent, dstress_dvol, tets, facet_local, node_a,
+                         node_b, normal, tangent_m, tangent_l, lever_a, lever_b, length, weight, projection,
+                         deps_dx, deps_de, block_offset, indptr, is_fixed, diag_pos, fixed_entries, residual,
+                         k_data, k_fm, k_mf, k_mm, sigma_full, force_scale):
+    """:func:`assemble_rve` with the fields of its records as separate arguments.
+
+    The entry point called from Python: Numba types plain array arguments in its C dispatcher,
+    while each named-tuple argument is typed in Python on every call (about 0.5 ms per call
+    for the five records, a tenth of an RVE residual evaluation). The records are rebuilt here,
+    inside compiled code, at no cost."""
+    assemble_rve(want_k, want_macro, FacetResponse(stress, tangent, dstress_dvol),
+                 FacetGeometry(tets, facet_local, node_a, node_b, normal, tangent_m, tangent_l, lever_a,
+                               lever_b, length, weight, projection),
+                 VolumetricDerivatives(deps_dx, deps_de),
+                 SparsePattern(block_offset, indptr, is_fixed, diag_pos, fixed_entries),
+                 Assembly(residual, k_data, k_fm, k_mf, k_mm, sigma_full, force_scale))
+
+
 class RVEOperators:
     """All geometry-dependent data of a periodic RVE, shared by every RVE state built on it.
 
@@ -709,10 +728,10 @@ class RVEOperators:
 
         ``pattern``: another fixed-DOF set on the same sparsity (default :meth:`sparse_pattern`;
         :meth:`free_pattern` fixes nothing)."""
-        assemble_rve(want_k, want_macro, FacetResponse(stress, tangent, dstress_dvol), self.facet_geometry(),
-                     VolumetricDerivatives(ws.deps_dx, ws.deps_de),
-                     self.sparse_pattern() if pattern is None else pattern,
-                     Assembly(ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm, ws.sigma_full, ws.force_scale))
+        pat = self.sparse_pattern() if pattern is None else pattern
+        _assemble_rve_arrays(want_k, want_macro, stress, tangent, dstress_dvol, *self.facet_geometry(),
+                             ws.deps_dx, ws.deps_de, *pat, ws.residual, ws.k_data, ws.k_fm, ws.k_mf, ws.k_mm,
+                             ws.sigma_full, ws.force_scale)
 
     def facet_geometry(self) -> FacetGeometry:
         """The facet arrays as one record for the kernels (built on each call: cheap, and it
