@@ -412,6 +412,11 @@ def test_runner_outputs_and_restart(tmp_path):
     assert info["steps"] == 6 and info["statistics"]["material"]["evaluations"] > 0
     h = read_history(tmp_path / "full" / "history.csv")
     assert h["top.Fz_N"][-1] > 0 and np.all(np.diff(h["top.uz_mm"]) > 0)
+    # the per-increment cost split adds up: increments to the run's wall time, parts to the increment
+    assert np.isclose(h["step_wall_s"].sum(), h["wall_time_s"][-1], rtol=1e-9, atol=1e-9)
+    parts = h["step_material_max_s"] + h["step_assemble_s"] + h["step_solve_s"] + h["step_other_s"]
+    assert np.allclose(parts, h["step_wall_s"], rtol=1e-9, atol=1e-9)
+    assert np.all(h["step_material_min_s"] <= h["step_material_max_s"]) and np.all(h["step_material_min_s"] > 0)
     part = run(copy.deepcopy(_cfg(0, 2)), tmp_path / "rs", COMM, max_steps=3)
     assert not part.completed and (tmp_path / "rs" / "checkpoint" / "checkpoint.npz").is_file()
     rest = run(copy.deepcopy(_cfg(0, 2)), tmp_path / "rs", COMM, restart=True)

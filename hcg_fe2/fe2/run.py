@@ -10,7 +10,9 @@ output files of a run folder:
   reaction force (N) of every loaded/supported surface or surface part (``[[bc]]`` with a
   ``region``: the facets of the surface whose midpoints lie in a box) and of every
   ``[[output.monitor]]`` surface or part (displacement only is meaningful there), Newton iterations, attempts, final
-  residual (N), active fraction, Gauss-point evaluations, wall time, with adaptive RVEs the
+  residual (N), active fraction, Gauss-point evaluations, wall time, the increment's cost split
+  (``COST_COLUMNS``: material updates, slowest and fastest rank, assembly, linear solves, the
+  increment's wall time and the rest, s), with adaptive RVEs the
   largest activation indicator so far (``max_indicator``; > threshold: some RVE active); with a ``[reinforcement]``
   table (smeared steel, ``hcg_fe2.fe2.reinforcement``) also ``steel.max_stress_MPa`` and
   ``steel.max_plastic_strain``;
@@ -71,6 +73,9 @@ SCHEMA = {
                "plot": {"x": ANY, "y": ANY, "x_scale": ANY, "y_scale": ANY, "x_label": ANY, "y_label": ANY}},
 }
 _STEP_KEYS = ("max_cutbacks", "cutback_factor", "grow_factor", "easy_iterations")
+#: Per-increment cost columns of history.csv (s; :meth:`FE2Run._cost_split`).
+COST_COLUMNS = ("step_material_max_s", "step_material_min_s", "step_assemble_s", "step_solve_s", "step_wall_s",
+                "step_other_s")
 
 
 @dataclass
@@ -315,7 +320,9 @@ class FE2Run:
             self.columns += [f"{name}.{k}_mm" for k in ("ux", "uy", "uz")]
             self.columns += [f"{name}.{k}_N" for k in ("Fx", "Fy", "Fz")]
         self.columns += ["newton_iterations", "attempts", "residual_N", "active_fraction", "evaluations",
-                         "wall_time_s"]
+                         "wall_time_s"] + list(COST_COLUMNS)
+        self._timers_prev = dict(self.problem.timers)
+        self._wall_prev = 0.0
         self._indicator = getattr(self.problem.material, "max_indicator", None)
         if self._indicator is not None:
             self.columns.append("max_indicator")
@@ -336,14 +343,32 @@ class FE2Run:
         return self.history.rows
 
     # ------------------------------------------------------------------ per step
+    def _cost_split(self, wall: float) -> list:
+        """This increment's cost split (all attempts), s: Gauss-point material updates (largest
+        and smallest over ranks: their gap is the load imbalance the ranks wait for), assembly,
+        linear solves (largest over ranks), the whole increment and the rest (strains, bcs,
+        reductions, waiting, output: wall − material max − assembly − solves)."""
+        from mpi4py import MPI
+
+        t = self.problem.timers
+        d = np.array([t[k] - self._timers_prev.get(k, 0.0) for k in ("material", "assemble", "solve")])
+        self._timers_prev = dict(t)
+        dmax = self.comm.allreduce(d, op=MPI.MAX)
+        mat_min = self.comm.allreduce(float(d[0]), op=MPI.MIN)
+        step_wall = max(wall - self._wall_prev, 0.0)
+        self._wall_prev = wall
+        other = step_wall - float(dmax.sum())   # (maxima of different ranks: can dip below 0)
+        return [float(dmax[0]), mat_min, float(dmax[1]), float(dmax[2]), step_wall, other]
+
     def _on_step(self, rec) -> None:
         p = self.problem
         row = [rec.step, rec.load_factor]
         disp, react = p.surface_displacements(), p.reactions()
         for name in p.reaction_surfaces:
             row += list(disp[name]) + list(react[name])
+        wall = self._elapsed0 + time.perf_counter() - self._t_start
         row += [rec.iterations, rec.attempts, rec.residuals[-1] if rec.residuals else 0.0, rec.active_fraction,
-                rec.evaluations, self._elapsed0 + time.perf_counter() - self._t_start]
+                rec.evaluations, wall] + self._cost_split(wall)
         if self._indicator is not None:
             row.append(self._indicator(self.comm))
         if self._steel is not None:
@@ -546,6 +571,7 @@ class FE2Run:
                      for r in self.rows]
         self.segment = int(manifest["segment"])
         self._elapsed0 = float(manifest["elapsed_s"])
+        self._wall_prev = self._elapsed0
         p.set_load(s.load_factor)
 
 
