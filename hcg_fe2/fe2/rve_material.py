@@ -261,10 +261,17 @@ class RVEMaterial(GaussPointMaterial):
         for p in self._pending - set(int(x) for x in points):
             self._solvers[p].revert()
         t0 = time.perf_counter()
+        failed = False
         for i, p in enumerate(points):
             p = int(p)
             s = self.solver(p)
             c = s.committed
+            if failed:
+                # a failed point ends the attempt (the increment is cut back): the rest of this
+                # rank's points are not solved, their committed response is returned
+                s.revert()
+                stress[i], tangent[i] = c.stress, c.tangent
+                continue
             if np.array_equal(strain[i], c.macro_strain):
                 s.revert()
                 stress[i], tangent[i] = c.stress, c.tangent
@@ -273,7 +280,7 @@ class RVEMaterial(GaussPointMaterial):
                 r = s.update(strain[i])
             except Exception as exc:  # a broken RVE must fail its point, not the rank
                 log.warning("RVE at cell %d raised %s: %s", int(self.global_index[p]), type(exc).__name__, exc)
-                ok[i] = False
+                ok[i], failed = False, True
                 stress[i], tangent[i] = c.stress, c.tangent
                 continue
             self.rve_solves[p] += 1
@@ -283,7 +290,9 @@ class RVEMaterial(GaussPointMaterial):
                 new_pending.add(p)
             else:
                 ok[i] = False
+                failed = True
                 self.failures.append((int(self.global_index[p]), r.status.reason))
+                log.debug("RVE at cell %d failed: %s", int(self.global_index[p]), r.status.reason)
         self.rve_time += time.perf_counter() - t0
         self._pending = new_pending
         return stress, tangent, ok, {}
@@ -357,7 +366,8 @@ class RVEMaterial(GaussPointMaterial):
     def statistics(self) -> dict:
         s = super().statistics()
         s.update({"rves": self.n_rves, "rve_solves": int(self.rve_solves.sum()),
-                  "rve_iterations": int(self.rve_iterations.sum()), "rve_time_s": self.rve_time})
+                  "rve_iterations": int(self.rve_iterations.sum()), "rve_time_s": self.rve_time,
+                  "rve_failures": len(self.failures)})
         return s
 
 
