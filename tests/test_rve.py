@@ -460,3 +460,49 @@ def test_runner_outputs_and_bad_configs(tmp_path):
         p.write_text(bad)
         with pytest.raises(InputError, match=msg):
             resolve_config(p)
+
+
+def test_softening_without_kept_factorization():
+    """``keep_factorization = False`` (FE² of large structures: no L + U kept per RVE) gets through
+    the peak and the softening like the default: a damaged committed state without its
+    factorization starts the next increment with consistent-tangent corrections. The RVE is one
+    of the FE² deep-beam config (C30 coarse-grained by 2.5, L = 250 mm, preset C30-CG2.5, ℓt
+    scaled by L/h for h = 95 mm), where elastic iterations, used before, stagnated at the
+    first increment past the peak (4e-4). Up to the peak both settings give the same states (the
+    same equilibrium, 1e-9); from the peak increment on, the softening RVE has several equilibria
+    (which facets open first) and the two iteration sequences may pick different ones: the
+    dissipated energy stays within 1.0 % (asserted 2 %), while σ11 on the steep drop drifts
+    apart by up to 8.9 % (1.187 / 1.082 MPa at 8e-4), so only the softening of both is asserted."""
+    import dataclasses
+
+    from hcg_fe2.ldpm.material import material_from_config
+
+    ops = RVEOperators(generate_periodic_rve(get_mix("C30").coarsened(2.5), 250.0, 1))
+    mat = material_from_config("C30-CG2.5")
+    mat = dataclasses.replace(mat, tensile_characteristic_length=mat.tensile_characteristic_length * 250.0 / 95.0)
+    d = np.array([1.0, -0.2, -0.2, 0.0, 0.0, 0.0])
+    paths = {}
+    for keep in (True, False):
+        s = PeriodicRVESolver(ops, mat, SolverOptions(keep_factorization=keep))
+        out = []
+        for k in range(1, 9):
+            r = s.update(d * 1e-4 * k)
+            assert r.converged and not r.status.approximate, (keep, k, r.status.reason)
+            s.advance()
+            assert (s.committed.factorization is None) == (not keep or s.committed.elastic)
+            out.append((r.stress.copy(), float(s.committed.facets.dissipated_energy.sum())))
+        paths[keep] = out
+    sig = np.array([o[0][0] for o in paths[True]])
+    k_peak = int(np.argmax(sig))
+    sig_f = np.array([o[0][0] for o in paths[False]])
+    assert 0 < k_peak < len(sig) - 3 and sig[-1] < 0.6 * sig[k_peak] and sig_f[-1] < 0.6 * sig[k_peak]
+    worst = 0.0
+    for k, ((s1, w1), (s2, w2)) in enumerate(zip(paths[True], paths[False])):
+        if k < k_peak:
+            assert np.max(np.abs(s1 - s2)) <= 1e-9 * np.max(np.abs(s1)), k
+        else:
+            worst = max(worst, abs(w1 - w2) / w1)
+            assert abs(w1 - w2) <= 0.02 * w1, k
+    print(f"keep_factorization false vs true: equal up to the peak ({sig[k_peak]:.3f} MPa at increment "
+          f"{k_peak + 1}), then dissipation within {100 * worst:.2f} %; σ11 at the end {sig[-1]:.3f} / "
+          f"{sig_f[-1]:.3f} MPa")

@@ -59,8 +59,8 @@ class BatchRVE:
         material: ``FacetMaterial``.
         n: number of RVEs (Gauss points), ≥ 1.
         options: :class:`~hcg_fe2.rve.solver.SolverOptions` shared by all (default options).
-            ``keep_factorization=False`` saves the L + U storage of every damaged RVE (then
-            the shared elastic factorization is the iteration matrix).
+            ``keep_factorization=False`` saves the L + U storage of every damaged RVE (a
+            damaged RVE's increment then starts with Newton corrections).
     """
 
     def __init__(self, rve, material, n: int, options: SolverOptions | None = None):

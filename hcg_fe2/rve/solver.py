@@ -112,7 +112,9 @@ class SolverOptions:
             trial keeps no modes).
         keep_factorization: keep the factorization of the converged tangent in the state and
             use it as the iteration matrix of the next increment (memory: L + U of K_ff per
-            RVE); otherwise the shared elastic factorization is used.
+            RVE); otherwise an increment from a damaged state starts with consistent-tangent
+            (Newton) corrections, one factorization each, and from an elastic state with the
+            shared elastic factorization.
         backend: sparse LU backend, ``"auto"`` (MUMPS if petsc4py has it, else SuperLU),
             ``"superlu"`` or ``"mumps"``.
         explicit_strain_per_period: ``"explicit"`` only: loading rate, the largest change of a
@@ -686,8 +688,13 @@ class PeriodicRVESolver:
         opt = self.options
         if opt.method == "newton":
             mode = "newton"
-        elif opt.method == "initial_stiffness" or self.committed.factorization is None:
+        elif opt.method == "initial_stiffness" or (self.committed.factorization is None and self.committed.elastic):
             mode = "elastic"
+        elif self.committed.factorization is None:
+            # a damaged committed state without its factorization (keep_factorization = False, or
+            # restored from a checkpoint): elastic iterations contract too slowly once facets
+            # soften (they stagnate past the peak), so start with consistent-tangent corrections
+            mode = "newton"
         else:
             mode = "reuse"
         self._toggles = np.zeros(self.ops.n_facets, dtype=np.int64)
