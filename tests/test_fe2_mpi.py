@@ -156,6 +156,9 @@ def test_region_bcs_and_smeared_steel_history_rank_independent(tmp_path_factory)
             d = np.abs(a[key] - b[key]).max() / np.abs(b[key]).max()
             assert d < 1e-9, (key, d)
         assert b["steel.max_stress_MPa"][-1] > 0.0
+        # the cost split (reduced over the ranks) adds up to the increments and the run
+        assert np.isclose(a["step_wall_s"].sum(), a["wall_time_s"][-1], rtol=1e-9, atol=1e-9)
+        assert np.all(a["step_material_min_s"] <= a["step_material_max_s"])
         ra = json.loads(open(f"{base}/world/run.json").read())["mesh"]["regions"]
         rb = json.loads(open(f"{base}/self/run.json").read())["mesh"]["regions"]
         assert ra == rb, (ra, rb)
