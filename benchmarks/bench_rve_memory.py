@@ -64,7 +64,7 @@ def drive(backend: str, n_rves: int, increments: int, ops, material) -> list:
     return out
 
 
-def per_rve(ops, material, n_rves: int, increments: int, keep: bool) -> dict:
+def per_rve(ops, material, n_rves: int, increments: int, keep: bool, max_strain: float = 1.2e-4) -> dict:
     """RSS growth per RVE (MB) and mean cost per RVE increment, for one ``keep_factorization``."""
     shared = PeriodicRVESolver(ops, material)
     r0 = rss_mb()
@@ -76,7 +76,7 @@ def per_rve(ops, material, n_rves: int, increments: int, keep: bool) -> dict:
     r2 = r3 = r1
     for k in range(1, increments + 1):
         target = np.zeros(6)
-        target[0] = 1.2e-4 * k / increments          # uniaxial strain past the elastic limit
+        target[0] = max_strain * k / increments       # uniaxial strain past the elastic limit
         for s in solvers:
             r = s.update(target)
             if not r.converged:
@@ -102,6 +102,8 @@ def main(argv=None) -> int:
     ap.add_argument("--mix", default="benchmark")
     ap.add_argument("--material", default=None, help="facet preset (default: A for the benchmark mix, else the mix)")
     ap.add_argument("--coarsen", type=float, default=1.0, help="coarse-graining factor of the mix (CG RVE)")
+    ap.add_argument("--max-strain", type=float, default=1.2e-4,
+                    help="--per-rve: final uniaxial strain (1.2e-4: damaged, pre-peak; 6e-4: past the peak)")
     ap.add_argument("--keep", choices=("true", "false"), help=argparse.SUPPRESS)   # one setting (child process)
     a = ap.parse_args(argv)
     if a.per_rve and a.keep is None:     # each setting in a fresh process: freed memory is not reused
@@ -118,9 +120,9 @@ def main(argv=None) -> int:
         ops = RVEOperators(generate_periodic_rve(mix, a.box, 0))
         material = material_from_config(a.material or ("A" if a.mix == "benchmark" else a.mix))
         print(f"{a.rves} RVEs: mix {a.mix} × {a.coarsen:g}, L = {a.box:g} mm, {ops.n_dofs} DOFs, {ops.n_facets} facets, "
-              f"K nnz {ops.nnz}; {a.increments} uniaxial-strain increments to 1.2e-4", flush=True)
+              f"K nnz {ops.nnz}; {a.increments} uniaxial-strain increments to {a.max_strain:g}", flush=True)
         for keep in (a.keep == "true",):
-            m = per_rve(ops, material, a.rves, a.increments, keep)
+            m = per_rve(ops, material, a.rves, a.increments, keep, a.max_strain)
             print(f"keep_factorization = {str(keep).lower():5s}: per RVE {m['construct']:.2f} MB built, "
                   f"+{m['trial']:.2f} MB damaged trial, {m['total']:.2f} MB in all after the commits; "
                   f"{m['time'] * 1e3:.0f} ms and {m['corrections']:.1f} corrections per RVE increment", flush=True)
