@@ -59,6 +59,11 @@ ELASTIC_TOLERANCE = 1e-10
 #: residual before them: Newton/reuse iterations then fall back to elastic ones, elastic ones
 #: give up (and the increment is bisected).
 STALL_WINDOW = 8
+#: Method "auto": the first elastic iterations of a sub-increment switch to Newton when the
+#: residual fell by less than ELASTIC_SLOW_CONTRACTION per iteration over the last
+#: ELASTIC_WINDOW iterations, or stagnates.
+ELASTIC_WINDOW = 5
+ELASTIC_SLOW_CONTRACTION = 0.7
 
 #: A facet that leaves the compressive branch and comes back this many times during the
 #: iterations of one sub-increment is held on it (see ``facet_update.update_rve_facets``).
@@ -671,7 +676,10 @@ class PeriodicRVESolver:
                 break
             it.remember(_Iterate(merit, it.q, it.e, self.ws.sigma_full / self.ops.volume, err))
             if it.stagnating():
-                if it.mode == "elastic":
+                if it.mode == "elastic" and it.newton_switch:
+                    it.mode, it.newton_switch = "newton", False
+                    it.seg_start = len(it.history) - 1
+                elif it.mode == "elastic":
                     return self._stagnated(it, rel, status)
                 it.fall_back(len(it.history) - 1)    # stagnating Newton or reuse iterations
             self._choose_mode(it)
@@ -700,8 +708,11 @@ class PeriodicRVESolver:
         self._toggles = np.zeros(self.ops.n_facets, dtype=np.int64)
         self._branch = None
         self._hold = None
+        # method "auto": elastic iterations that contract too slowly (an increment from the elastic
+        # state far into the softening, e.g. an RVE activated late in FE²) switch to Newton once
         it = _Iteration(start=start, out=out, ctrl=ctrl, q=np.array(q0, dtype=np.float64),
-                        e=np.array(e0, dtype=np.float64), mode=mode, mixer=_Anderson(opt.anderson_depth))
+                        e=np.array(e0, dtype=np.float64), mode=mode, mixer=_Anderson(opt.anderson_depth),
+                        newton_switch=opt.method == "auto" and mode == "elastic")
         status.residual_history.append(it.history)
         status.corrections.append(it.kinds)
         it.have_k = mode == "newton"
@@ -740,6 +751,10 @@ class PeriodicRVESolver:
             it.mixer.reset()
         if it.mode == "reuse" and (it.slow >= 2 or hist[-1] > hist[0]):
             it.mode = "newton"
+        elif (it.mode == "elastic" and it.newton_switch and len(hist) > ELASTIC_WINDOW
+              and hist[-1] > ELASTIC_SLOW_CONTRACTION ** ELASTIC_WINDOW * hist[-1 - ELASTIC_WINDOW]):
+            it.mode = "newton"
+            it.newton_switch = False
 
     def _newton_step(self, it: "_Iteration", merit: float, status) -> None:
         """One consistent-tangent correction with backtracking (Armijo on the merit); without
@@ -906,6 +921,7 @@ class _Iteration:
     have_k: bool = False         # the workspace holds K_ff of the current iterate
     lu: object = None            # last Newton factorization
     lu_data: np.ndarray | None = None    # CSC data of the factorized K_ff
+    newton_switch: bool = False  # slow elastic iterations may still switch to Newton (once)
     slow: int = 0                # successive slowly contracting reuse/elastic iterations
     seg_start: int = 0           # first residual of the current kind of iteration
     history: list = field(default_factory=list)   # merits, starting with the predictor
@@ -930,6 +946,7 @@ class _Iteration:
     def fall_back(self, seg_start: int) -> None:
         """Switch to elastic iterations; the stagnation test restarts at ``seg_start``."""
         self.mode = "elastic"
+        self.newton_switch = False           # (a fall-back: no switch back to Newton)
         self.mixer.reset()
         self.slow = 0
         self.seg_start = seg_start
