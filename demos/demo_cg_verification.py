@@ -37,6 +37,7 @@ import argparse
 import json
 import math
 import time
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -295,7 +296,7 @@ def main(argv=None) -> int:
                for t in tests for m in models for s in seeds}  # all validated before any work
     summary = {"mix": args.mix, "n": args.n, "cg_material": label, "cg_material_warning": warning,
                "surface_spacing_factor": SURFACE_SPACING_FACTOR, "quick": bool(args.quick),
-               "command": "demos/demo_cg_verification.py " + " ".join(argv if argv is not None else []),
+               "command": "demos/demo_cg_verification.py " + " ".join(sys.argv[1:] if argv is None else argv),
                "ranks": comm.size, "versions": versions(), "tests": {}}
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)   # also when every run is --include'd

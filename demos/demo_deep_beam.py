@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -137,7 +138,7 @@ def main(argv=None) -> int:
         beam, models, overrides = QUICK["beam"], QUICK["models"], QUICK["set"] + overrides
     out = Path(args.outdir)
     configs = {m: beam_config(beam, m, overrides) for m in models}  # all validated before any work
-    runs, summary = {}, {"beam": beam, "models": {}, "command": "demos/demo_deep_beam.py " + " ".join(argv or []),
+    runs, summary = {}, {"beam": beam, "models": {}, "command": "demos/demo_deep_beam.py " + " ".join(sys.argv[1:] if argv is None else argv),
                          "ranks": comm.size, "versions": versions()}
     for model, cfg in configs.items():
         t0 = time.perf_counter()
