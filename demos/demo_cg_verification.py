@@ -36,8 +36,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 import sys
+import time
 from pathlib import Path
 
 import numpy as np

@@ -12,11 +12,19 @@
 #
 # Both load–displacement curves go on one PNG per case, with the wall times.
 #
+# Compression is computed by FE² on two meshes (element size h and h/2, ``--compression-meshes``)
+# and extrapolated to h → 0 (first order): with fixed ends the compressed prism is confined near
+# its ends, and the coarse P1 meshes resolve that zone poorly and come out stiffer and stronger —
+# at ε = 3e-3, 80.95 MPa with h = 50 mm against 73.98 MPa with h = 25 mm, while the discrete prism
+# gives 67.88 MPa at either loading rate tried (docs/fe2.md, "The prism in compression"). The
+# extrapolated curve is what compares like with like with the discrete prism.
+#
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
-# writes results/demo_fe2/{fe2_tension, fe2_compression, discrete_tension, discrete_compression}/
-# (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and ``summary.json``. The default macro
-# mesh (element size 50 mm, 42 tetrahedra) and 8 increments keep the demo to a few minutes on 2
-# cores; ``--element-size 25 --steps 15`` is the configuration of the shipped configs.
+# writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25, discrete_tension,
+# discrete_compression}/ (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and
+# ``summary.json``. The default macro mesh (element size 50 mm, 42 tetrahedra; 144 for the
+# compression mesh h/2) and 8 increments keep the demo to a few minutes on 2 cores;
+# ``--element-size 25 --steps 15`` is the configuration of the shipped configs.
 # ``--quick`` runs the tension case only, in 2 increments up to QUICK_FRACTION of the top
 # displacement (pre-peak, already nonlinear), and the discrete prism over the same displacement
 # at the same loading rate with mass scaling 100: about a minute on one core.
@@ -42,6 +50,9 @@ CASES = {"tension": {"u_max": 0.03, "duration": 0.02},
 QUICK_FRACTION = 0.5
 #: --quick: mass scaling of the discrete run (its kinetic energy stays small at this rate).
 QUICK_MASS_SCALING = 100.0
+#: Convergence order in the macro element size assumed by the extrapolation of the compression
+#: curves (measured: FE² at 3e-3 with h = 50, 25, 16.7 mm, docs/fe2.md "The prism in compression").
+EXTRAPOLATION_ORDER = 1.0
 
 
 def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0) -> dict:
@@ -71,6 +82,9 @@ def main(argv=None):
     p.add_argument("--element-size", type=float, default=50.0, help="macro element size, mm")
     p.add_argument("--steps", type=int, default=8, help="FE² load increments")
     p.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    p.add_argument("--compression-meshes", type=int, default=2,
+                   help="compression: FE² on this many meshes h, h/2, ... and their extrapolation h → 0 "
+                        "(1: the mesh h only)")
     p.add_argument("--skip-discrete", action="store_true")
     p.add_argument("--seed", type=int, default=0, help="seed of the RVE and of the discrete specimen")
     p.add_argument("--quick", action="store_true",
@@ -99,7 +113,18 @@ def main(argv=None):
         s = run(cfg, out / f"fe2_{case}", comm)
         fe2_wall = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
         res = {"fe2_wall_s": fe2_wall, "fe2_steps": s.steps, "fe2_completed": s.completed,
-               "fe2_rve_solves": s.rve_solves, "fe2_active_fraction": s.active_fraction}
+               "fe2_rve_solves": s.rve_solves, "fe2_active_fraction": s.active_fraction,
+               "fe2_meshes": [{"element_size_mm": args.element_size, "folder": f"fe2_{case}", "wall_s": fe2_wall}]}
+        if case == "compression" and not args.quick:
+            for k in range(1, args.compression_meshes):     # the same case on meshes h/2, h/4, ...
+                h_k = args.element_size / 2 ** k
+                cfg_k = resolve_config(CONFIGS / f"fe2_prism_{case}.toml",
+                                       overrides + [f"mesh.element_size={h_k}"])
+                comm.barrier()
+                t0 = time.perf_counter()
+                run(cfg_k, out / f"fe2_{case}_h{h_k:g}", comm)
+                res["fe2_meshes"].append({"element_size_mm": h_k, "folder": f"fe2_{case}_h{h_k:g}",
+                                          "wall_s": comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)})
         if not args.skip_discrete:
             dcfg = resolve_discrete(config=discrete_config(case, args.seed, fraction,
                                                            QUICK_MASS_SCALING if args.quick else 1.0))
@@ -119,17 +144,31 @@ def main(argv=None):
     fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4.2), squeeze=False)
     for ax, (case, res) in zip(axes[0], results.items()):
         sign = 1.0 if CASES[case]["u_max"] > 0 else -1.0
-        h = read_history(out / f"fe2_{case}" / "history.csv")
-        eps = np.concatenate([[0], sign * h["top.uz_mm"] / SIZE[2]])
-        sig = np.concatenate([[0], sign * h["top.Fz_N"] / AREA])
-        ax.plot(1e3 * eps, sig, "o-", ms=3, label=f"FE² ({res['fe2_wall_s']:.0f} s)")
+        curves = []
+        for m in res["fe2_meshes"]:
+            h = read_history(out / m["folder"] / "history.csv")
+            eps = np.concatenate([[0], sign * h["top.uz_mm"] / SIZE[2]])
+            sig = np.concatenate([[0], sign * h["top.Fz_N"] / AREA])
+            curves.append((eps, sig))
+            m["peak_MPa"] = float(sig.max())
+            m["stress_at_end_MPa"] = float(sig[-1])
+            label = "FE²" if len(res["fe2_meshes"]) == 1 else f"FE², h = {m['element_size_mm']:g} mm"
+            ax.plot(1e3 * eps, sig, "o-", ms=3, label=f"{label} ({m['wall_s']:.0f} s)")
+        eps, sig = curves[0]
         res["fe2_peak_MPa"] = float(sig.max())
+        if len(curves) > 1:   # Richardson extrapolation of the two finest meshes (first order)
+            (e1, s1), (e2, s2) = curves[-2], curves[-1]
+            s_ext = s2 + (s2 - np.interp(e2, e1, s1)) / (2.0 ** EXTRAPOLATION_ORDER - 1.0)
+            ax.plot(1e3 * e2, s_ext, "--", color="k", label="FE², h → 0 (extrapolated)")
+            res["fe2_extrapolated_peak_MPa"] = float(s_ext.max())
+            res["fe2_extrapolated_at_end_MPa"] = float(s_ext[-1])
         if "discrete_wall_s" in res:
             g = read_discrete(out / f"discrete_{case}" / "history.csv")
             e_d = sign * g["top.uz_mm"] / SIZE[2]
             s_d = sign * g["top.Fz_N"] / AREA
             ax.plot(1e3 * e_d, s_d, "-", label=f"discrete LDPM ({res['discrete_wall_s']:.0f} s)")
             res["discrete_peak_MPa"] = float(s_d.max())
+            res["discrete_at_end_MPa"] = float(s_d[-1])
             res["wall_time_ratio_fe2_over_discrete"] = res["fe2_wall_s"] / res["discrete_wall_s"]
         ax.set_xlabel("strain |u|/100 [‰]")
         ax.set_ylabel("nominal stress |F|/2500 [MPa]")
@@ -150,6 +189,9 @@ def main(argv=None):
          "versions": versions()}, indent=2))
     for case, res in results.items():
         line = f"{case}: FE² {res['fe2_wall_s']:.1f} s, peak {res['fe2_peak_MPa']:.2f} MPa"
+        if "fe2_extrapolated_peak_MPa" in res:
+            line += (f" (meshes " + ", ".join(f"{m['element_size_mm']:g} mm: {m['peak_MPa']:.2f}" for m in res["fe2_meshes"])
+                     + f" MPa; extrapolated h → 0: {res['fe2_extrapolated_peak_MPa']:.2f} MPa)")
         if "discrete_wall_s" in res:
             line += (f"; discrete {res['discrete_wall_s']:.1f} s, peak {res['discrete_peak_MPa']:.2f} MPa; "
                      f"wall-time ratio FE²/discrete {res['wall_time_ratio_fe2_over_discrete']:.2f}")
