@@ -276,6 +276,39 @@ def test_cutback_restores_committed_state_exactly(prism):
           "direct run")
 
 
+def test_material_backtracking_converges_without_cutback(prism):
+    """``newton.material_backtracks``: a Gauss-point failure at the iterate after the second
+    correction (forced once) halves that correction instead of failing the attempt; Newton then
+    converges in the same attempt (no cut-back) to the solution of an undisturbed run, 1e-10."""
+    def make(n, gi):
+        return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi)
+
+    bcs = clamped((0.01, 0.0, 0.06))
+    ref = MacroProblem(prism, make, bcs)
+    IncrementalSolver(ref, NewtonOptions(rtol=1e-12, atol=1e-10), StepOptions(grow_factor=1.0)).advance_to(
+        1.0, nominal_increment=0.5)
+    for backtracks, expect_cutbacks in ((0, 1), (2, 0)):
+        a = MacroProblem(prism, make, bcs)
+        calls = {"n": 0}
+        orig = a.update_material
+
+        def failing_update(orig=orig, calls=calls):
+            calls["n"] += 1
+            ok, nf = orig()
+            return (False, 1) if calls["n"] == 3 else (ok, nf)   # the iterate after the 2nd correction
+
+        a.update_material = failing_update
+        s = IncrementalSolver(a, NewtonOptions(rtol=1e-12, atol=1e-10, material_backtracks=backtracks),
+                              StepOptions(grow_factor=1.0))
+        s.advance_to(1.0, nominal_increment=0.5)
+        assert s.total_cutbacks == expect_cutbacks, (backtracks, s.total_cutbacks)
+        d = np.abs(a.u.x.array - ref.u.x.array).max() / np.abs(ref.u.x.array).max()
+        assert d < 1e-10, (backtracks, d)
+        print(f"material_backtracks = {backtracks}: {s.total_cutbacks} cut-back(s), |u − u_ref| = {d:.1e} |u_ref|")
+    with pytest.raises(InputError, match="newton.material_backtracks"):
+        NewtonOptions.from_dict({"material_backtracks": -1})
+
+
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
     """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
     state is untouched, and the retried (halved) increments give bitwise the direct result."""

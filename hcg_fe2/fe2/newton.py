@@ -55,6 +55,10 @@ class NewtonOptions:
         rate_floor: residuals below ``rate_floor · |F_int|`` (round-off) are not used for the
             convergence orders; the first residual (the predictor's, with the prescribed-DOF
             jump lifted into it) is never used.
+        material_backtracks: when the material fails at the iterate after a correction
+            (a Gauss point cannot reach its trial strain), halve that correction and evaluate
+            again, at most this many times, before the attempt fails (and the increment is
+            cut back). 0 (default): fail at once.
     """
 
     rtol: float = 1e-8
@@ -63,6 +67,7 @@ class NewtonOptions:
     max_iterations: int = 12
     divergence_factor: float = 1e6
     rate_floor: float = 1e-13
+    material_backtracks: int = 0
 
     @classmethod
     def from_dict(cls, d: dict) -> "NewtonOptions":
@@ -72,6 +77,8 @@ class NewtonOptions:
         require_positive("newton.stol", o.stol)
         if not (isinstance(o.max_iterations, int) and o.max_iterations >= 1):
             raise InputError(f"newton.max_iterations = {o.max_iterations!r} must be an integer >= 1")
+        if not (isinstance(o.material_backtracks, int) and 0 <= o.material_backtracks <= 20):
+            raise InputError(f"newton.material_backtracks = {o.material_backtracks!r} must be an integer in [0, 20]")
         return o
 
 
@@ -124,6 +131,16 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
     du = None
     for k in range(options.max_iterations + 1):
         ok, failed = problem.update_material()
+        halvings = 0
+        while not ok and du is not None and halvings < options.material_backtracks:
+            halvings += 1          # u_k = u_{k-1} − du/2^h: take back half of what is left
+            problem.backtrack(0.5 ** halvings)
+            du *= 0.5
+            increments[-1] = du
+            ok, failed = problem.update_material()
+        if halvings:
+            log.info("    correction %d halved %d time(s) for the material: %s", k, halvings,
+                     "evaluated" if ok else "still failing")
         if not ok:
             return NewtonResult(False, k, residuals, increments, convergence_orders(residuals),
                                 "material failure", failed)

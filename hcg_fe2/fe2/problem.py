@@ -340,6 +340,11 @@ class MacroProblem:
         self.timers["solve"] += time.perf_counter() - t0
         return float(self.du.norm())
 
+    def backtrack(self, fraction: float) -> None:
+        """Take back ``fraction`` of the last correction: ``u ← u + fraction·du``."""
+        self.u.vector.axpy(float(fraction), self.du)
+        self.u.x.scatter_forward()
+
     def norm_u(self) -> float:
         """|u| (Euclidean norm of the DOF vector, mm)."""
         return float(self.u.vector.norm())
