@@ -297,6 +297,11 @@ class MacroProblem:
         self.timers["material"] += time.perf_counter() - t0
         self.n_material_calls += 1
         failed = self.comm.allreduce(failed, op=MPI.SUM)
+        if failed:      # say why (the first reason a rank's material gives, e.g. an RVE's)
+            inner = getattr(self.material, "inner", self.material)
+            reasons = [r for r in self.comm.allgather(getattr(inner, "last_failure", "")) if r]
+            if reasons:
+                log.info("    %d Gauss point(s) failed; %s", failed, reasons[0])
         return failed == 0, failed
 
     # ------------------------------------------------------------------ assembly and solve

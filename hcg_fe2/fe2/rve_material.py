@@ -215,6 +215,7 @@ class RVEMaterial(GaussPointMaterial):
         self.rve_iterations = np.zeros(self.n_points, np.int64)
         self.rve_time = 0.0
         self.failures: list = []
+        self.last_failure = ""      # why the last evaluation failed ("" if it did not)
         self._C_el = library.elastic_tangents(self.global_index) if n_points else np.zeros((6, 6))
 
     @property
@@ -262,6 +263,7 @@ class RVEMaterial(GaussPointMaterial):
             self._solvers[p].revert()
         t0 = time.perf_counter()
         failed = False
+        self.last_failure = ""
         for i, p in enumerate(points):
             p = int(p)
             s = self.solver(p)
@@ -292,7 +294,7 @@ class RVEMaterial(GaussPointMaterial):
                 ok[i] = False
                 failed = True
                 self.failures.append((int(self.global_index[p]), r.status.reason))
-                log.debug("RVE at cell %d failed: %s", int(self.global_index[p]), r.status.reason)
+                self.last_failure = f"RVE of cell {int(self.global_index[p])}: {r.status.reason}"
         self.rve_time += time.perf_counter() - t0
         self._pending = new_pending
         return stress, tangent, ok, {}
