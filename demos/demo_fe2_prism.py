@@ -12,12 +12,13 @@
 #
 # Both load–displacement curves go on one PNG per case, with the wall times.
 #
-# Compression is computed by FE² on two meshes (element size h and h/2, ``--compression-meshes``)
-# and extrapolated to h → 0 (first order): with fixed ends the compressed prism is confined near
-# its ends, and the coarse P1 meshes resolve that zone poorly and come out stiffer and stronger —
-# at ε = 3e-3, 80.95 MPa with h = 50 mm against 73.98 MPa with h = 25 mm, while the discrete prism
-# gives 67.88 MPa at either loading rate tried (docs/fe2.md, "The prism in compression"). The
-# extrapolated curve is what compares like with like with the discrete prism.
+# Compression is computed by FE² on two meshes (element size h and h/2, ``--compression-meshes``):
+# past ε ≈ 1.5e-3 the FE² stress depends on the macro mesh (at 3e-3: 80.95 MPa with h = 50 mm,
+# 73.98 MPa with h = 25 mm; the discrete prism gives 67.88 MPa at either loading rate tried). The
+# RVE softens in compression once it is laterally free (unconfined peak 46 MPa), so the FE² prism
+# localizes between its confined ends and, with no regularization of that softening, its
+# response follows the mesh (docs/fe2.md, "The prism in compression"). The two FE² curves show
+# where FE² and discrete can be compared (up to ~1.5e-3, within 4 %) and where they cannot.
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25, discrete_tension,
@@ -50,9 +51,6 @@ CASES = {"tension": {"u_max": 0.03, "duration": 0.02},
 QUICK_FRACTION = 0.5
 #: --quick: mass scaling of the discrete run (its kinetic energy stays small at this rate).
 QUICK_MASS_SCALING = 100.0
-#: Convergence order in the macro element size assumed by the extrapolation of the compression
-#: curves (measured: FE² at 3e-3 with h = 50, 25, 16.7 mm, docs/fe2.md "The prism in compression").
-EXTRAPOLATION_ORDER = 1.0
 
 
 def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0) -> dict:
@@ -83,8 +81,7 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=8, help="FE² load increments")
     p.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
     p.add_argument("--compression-meshes", type=int, default=2,
-                   help="compression: FE² on this many meshes h, h/2, ... and their extrapolation h → 0 "
-                        "(1: the mesh h only)")
+                   help="compression: FE² on this many meshes h, h/2, ... (1: the mesh h only)")
     p.add_argument("--skip-discrete", action="store_true")
     p.add_argument("--seed", type=int, default=0, help="seed of the RVE and of the discrete specimen")
     p.add_argument("--quick", action="store_true",
@@ -156,12 +153,10 @@ def main(argv=None):
             ax.plot(1e3 * eps, sig, "o-", ms=3, label=f"{label} ({m['wall_s']:.0f} s)")
         eps, sig = curves[0]
         res["fe2_peak_MPa"] = float(sig.max())
-        if len(curves) > 1:   # Richardson extrapolation of the two finest meshes (first order)
-            (e1, s1), (e2, s2) = curves[-2], curves[-1]
-            s_ext = s2 + (s2 - np.interp(e2, e1, s1)) / (2.0 ** EXTRAPOLATION_ORDER - 1.0)
-            ax.plot(1e3 * e2, s_ext, "--", color="k", label="FE², h → 0 (extrapolated)")
-            res["fe2_extrapolated_peak_MPa"] = float(s_ext.max())
-            res["fe2_extrapolated_at_end_MPa"] = float(s_ext[-1])
+        if len(curves) > 1:   # how much the FE² stress depends on the mesh, along the path
+            (e1, s1), (e2, s2) = curves[0], curves[-1]
+            res["fe2_mesh_spread"] = [{"strain": float(e), "coarse_MPa": float(np.interp(e, e1, s1)),
+                                       "fine_MPa": float(s)} for e, s in zip(e2[1:], s2[1:])]
         if "discrete_wall_s" in res:
             g = read_discrete(out / f"discrete_{case}" / "history.csv")
             e_d = sign * g["top.uz_mm"] / SIZE[2]
@@ -189,9 +184,9 @@ def main(argv=None):
          "versions": versions()}, indent=2))
     for case, res in results.items():
         line = f"{case}: FE² {res['fe2_wall_s']:.1f} s, peak {res['fe2_peak_MPa']:.2f} MPa"
-        if "fe2_extrapolated_peak_MPa" in res:
-            line += (f" (meshes " + ", ".join(f"{m['element_size_mm']:g} mm: {m['peak_MPa']:.2f}" for m in res["fe2_meshes"])
-                     + f" MPa; extrapolated h → 0: {res['fe2_extrapolated_peak_MPa']:.2f} MPa)")
+        if len(res["fe2_meshes"]) > 1:
+            line += (" (at the end, h = " + ", ".join(f"{m['element_size_mm']:g} mm: {m['stress_at_end_MPa']:.2f}"
+                                                      for m in res["fe2_meshes"]) + " MPa)")
         if "discrete_wall_s" in res:
             line += (f"; discrete {res['discrete_wall_s']:.1f} s, peak {res['discrete_peak_MPa']:.2f} MPa; "
                      f"wall-time ratio FE²/discrete {res['wall_time_ratio_fe2_over_discrete']:.2f}")

@@ -1,0 +1,146 @@
+# SPDX-License-Identifier: MIT
+"""Study: why FE² and discrete LDPM differ on the compressed 50 × 50 × 100 mm prism.
+
+The prism demo (``demos/demo_fe2_prism.py``) compares, in unconfined compression with fixed
+ends, an FE² model (one periodic RVE of L = 50 mm per Gauss point) with a discrete LDPM prism
+loaded by a velocity ramp. This script measures the candidate causes of their difference, one
+at a time, from one run:
+
+1. **loading rate** of the discrete prism: the demo's ramp (0.3 mm in 0.02 s, 15 mm/s) and
+   slower ones (``--rate-factors``: the duration multiplied by each factor);
+2. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
+   strain rate), whose cut surface holds a smaller share of the particles;
+3. **the RVE alone**: the periodic RVE of the FE² run (L = 50 mm) and a larger one
+   (``--rve-box``) in unconfined compression (lateral stresses zero) and in compression with
+   the lateral strains held at zero, the two limits of the end restraint.
+
+Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak, the wall time
+and, for the discrete runs, the largest kinetic / external work ratio.
+
+Usage (one rank: the runs are small)::
+
+    .venv/bin/python benchmarks/bench_fe2_prism_compression.py [--rate-factors 1 2 4]
+        [--scale 2] [--rve-box 100] [--seed 0] [--outdir results/prism_compression_study]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "demos"))
+
+#: Strain at which the demo compares the two models.
+EPS_COMPARE = 3e-3
+
+
+def at_strain(eps, sig, target=EPS_COMPARE) -> float:
+    """Stress at ``target`` on a curve (linear interpolation; the last value if the curve ends
+    within 2 % short of it, as the discrete history does at its last output; NaN if earlier)."""
+    eps, sig = np.asarray(eps), np.asarray(sig)
+    if eps.size == 0 or eps.max() < 0.98 * target:
+        return float("nan")
+    if eps.max() < target:
+        return float(sig[np.argmax(eps)])
+    return float(np.interp(target, eps, sig))
+
+
+def discrete(case_dir: Path, seed: int, factor: float, scale: float) -> dict:
+    """Discrete compression prism of the demo, duration × ``factor``, size × ``scale``."""
+    import demo_fe2_prism as demo
+    from hcg_fe2.discrete.run import read_history, resolve_config, run
+
+    cfg = demo.discrete_config("compression", seed)
+    size = [scale * s for s in demo.SIZE]
+    cfg["specimen"]["generate"]["size"] = size
+    cfg["sets"]["top"]["value"] = size[2]
+    top = next(b for b in cfg["bc"] if b["set"] == "top")
+    top["uz"]["velocity"] *= scale / factor               # same strain, duration × factor
+    top["uz"]["ramp_time"] *= factor
+    cfg["solver"]["duration"] *= factor
+    cfg["output"]["every"] = int(100 * factor * scale)
+    t0 = time.perf_counter()
+    s = run(resolve_config(config=cfg), case_dir)
+    wall = time.perf_counter() - t0
+    h = read_history(case_dir / "history.csv")
+    eps = -h["top.uz_mm"] / size[2]
+    sig = -h["top.Fz_N"] / (size[0] * size[1])
+    ke = h.get("kinetic_energy_Nmm")
+    work = h.get("external_work_Nmm")
+    ratio = float(np.max(ke[1:] / np.maximum(np.abs(work[1:]), 1e-30))) if ke is not None and work is not None else float("nan")
+    return {"rate_mm_per_s": abs(top["uz"]["velocity"]), "strain_rate_per_s": abs(top["uz"]["velocity"]) / size[2],
+            "size_mm": size, "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
+            "max_kinetic_over_work": ratio, "steps": s.steps, "wall_s": wall}
+
+
+def rve(box: float, seed: int, confined: bool, increments: int) -> dict:
+    """The periodic RVE of the FE² run in compression along x (implicit solver, as in FE²)."""
+    from hcg_fe2.geometry.mix import get_mix
+    from hcg_fe2.geometry.periodic import generate_periodic_rve
+    from hcg_fe2.ldpm.material import get_material
+    from hcg_fe2.rve import mixed
+    from hcg_fe2.rve.solver import PeriodicRVESolver, SolverOptions
+
+    r = generate_periodic_rve(get_mix("benchmark"), box, seed)
+    solver = PeriodicRVESolver(r, get_material("A"), SolverOptions(compute_tangent=False))
+    strain = 1.2 * EPS_COMPARE
+    if confined:   # all strains prescribed: E11 = −λ ε, the others 0
+        d = np.zeros(6)
+        d[0] = -strain
+        path = mixed.LoadPath("confined", [mixed.LoadPhase("c", increments, np.ones(6, bool), d, np.zeros(6))])
+    else:
+        path = mixed.unconfined_compression(strain, increments)
+    t0 = time.perf_counter()
+    res = mixed.run_path(solver, path)
+    wall = time.perf_counter() - t0
+    eps = np.r_[0.0, -res.column("strain", 0)]
+    sig = np.r_[0.0, -res.column("stress", 0)]
+    return {"box_mm": box, "particles": int(r.n_particles), "lateral": "strain 0" if confined else "stress 0",
+            "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
+            "increments": len(res.records), "completed": res.completed, "wall_s": wall}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--rate-factors", type=float, nargs="*", default=[1.0, 2.0, 4.0])
+    p.add_argument("--scale", type=float, nargs="*", default=[2.0], help="larger discrete prisms (size factors)")
+    p.add_argument("--rve-box", type=float, nargs="*", default=[50.0, 100.0])
+    p.add_argument("--rve-increments", type=int, default=36)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--outdir", default="results/prism_compression_study")
+    a = p.parse_args(argv)
+    from hcg_fe2.log import setup_logging
+
+    setup_logging("WARNING")
+    out = Path(a.outdir)
+    rows = {"discrete": [], "rve": []}
+    for box in a.rve_box:
+        for confined in (False, True):
+            r = rve(box, a.seed, confined, a.rve_increments)
+            rows["rve"].append(r)
+            print(f"RVE L = {box:g} mm ({r['particles']} particles), lateral {r['lateral']}: σ(3e-3) "
+                  f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa, {r['wall_s']:.0f} s", flush=True)
+    for f in a.rate_factors:
+        r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0)
+        rows["discrete"].append(r)
+        print(f"discrete 50x50x100, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
+              f"peak {r['peak_MPa']:.2f} MPa, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+    for s in a.scale:
+        r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s)
+        rows["discrete"].append(r)
+        print(f"discrete {r['size_mm']}, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
+              f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa, max KE/W "
+              f"{r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    from hcg_fe2.io.atomic import atomic_write_text
+
+    atomic_write_text(out / "summary.json", json.dumps({**rows, "argv": sys.argv[1:]}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
