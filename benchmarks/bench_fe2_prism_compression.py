@@ -6,13 +6,16 @@ ends, an FE² model (one periodic RVE of L = 50 mm per Gauss point) with a discr
 loaded by a velocity ramp. This script measures the candidate causes of their difference, one
 at a time, from one run:
 
-1. **loading rate** of the discrete prism: the demo's ramp (0.3 mm in 0.02 s, 15 mm/s) and
-   slower ones (``--rate-factors``: the duration multiplied by each factor);
-2. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
-   strain rate), whose cut surface holds a smaller share of the particles;
-3. **the RVE alone**: the periodic RVE of the FE² run (L = 50 mm) and a larger one
+1. **the RVE alone**: the periodic RVE of the FE² run (L = 50 mm) and a larger one
    (``--rve-box``) in unconfined compression (lateral stresses zero) and in compression with
-   the lateral strains held at zero, the two limits of the end restraint.
+   the lateral strains held at zero, the two limits of the end restraint;
+2. **loading rate** of the discrete prism: the demo's ramp (0.3 mm in 0.02 s, 15 mm/s) and
+   slower ones (``--rate-factors``: the duration multiplied by each factor);
+3. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
+   strain rate), whose cut surface holds a smaller share of the particles.
+
+The third cause, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs of the demo's config
+at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
 
 Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak, the wall time
 and, for the discrete runs, the largest kinetic / external work ratio.
