@@ -14,7 +14,7 @@ at a time, from one run:
 3. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
    strain rate), whose cut surface holds a smaller share of the particles.
 
-The third cause, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs of the demo's config
+A fourth candidate, the FE² macro mesh (the cause), is measured with ``hcg-fe2 fe2`` runs of the demo's config
 at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
 
 Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak, the wall time
