@@ -159,6 +159,10 @@ class AdaptiveMaterial(GaussPointMaterial):
     def elastic_tangent(self):
         return self.C_el
 
+    @property
+    def last_failure(self) -> str:
+        return self.inner.last_failure
+
     def active_fraction(self, comm=None) -> float:
         """Fraction of committed active points (over all ranks when ``comm`` is given)."""
         a = np.array([self._state["active"].sum(), self.n_points], float)

@@ -84,6 +84,9 @@ class GaussPointMaterial:
     fluxes = {"Stress": 6}
     tangent_blocks = {("Stress", "Strain"): (6, 6)}
     name = "material"
+    #: Why the last evaluation failed on this rank ("" if it did not); materials that can fail
+    #: set it, wrappers (adaptive activation, smeared steel) forward their inner material's.
+    last_failure = ""
 
     def __init__(self, n_points: int, global_index=None):
         self.n_points = int(n_points)

@@ -298,13 +298,7 @@ class MacroProblem:
         self.n_material_calls += 1
         failed = self.comm.allreduce(failed, op=MPI.SUM)
         if failed:      # say why (the first reason a rank's material gives, e.g. an RVE's)
-            inner = self.material        # (smeared steel and adaptive activation wrap the RVE material)
-            while not hasattr(inner, "last_failure"):
-                nxt = getattr(inner, "concrete", None) or getattr(inner, "inner", None)
-                if nxt is None:
-                    break
-                inner = nxt
-            reasons = [r for r in self.comm.allgather(getattr(inner, "last_failure", "")) if r]
+            reasons = [r for r in self.comm.allgather(self.material.last_failure) if r]
             if reasons:
                 log.info("    %d Gauss point(s) failed; %s", failed, reasons[0])
         return failed == 0, failed

@@ -295,6 +295,10 @@ class ReinforcedMaterial(GaussPointMaterial):
         if hasattr(concrete, "max_indicator"):
             self.max_indicator = concrete.max_indicator
 
+    @property
+    def last_failure(self) -> str:
+        return self.concrete.last_failure
+
     def _initial_state(self, n):
         K = self.steel.n_slots
         return {k: np.zeros((n, K)) for k in STEEL_STATE}

@@ -353,7 +353,8 @@ class FE2Run:
         t = self.problem.timers
         d = np.array([t[k] - self._timers_prev.get(k, 0.0) for k in ("material", "assemble", "solve")])
         self._timers_prev = dict(t)
-        dmax = np.array([self.comm.allreduce(float(x), op=MPI.MAX) for x in d])   # (pickled reduce: scalars)
+        dmax = np.empty(3)
+        self.comm.Allreduce(d, dmax, op=MPI.MAX)
         mat_min = self.comm.allreduce(float(d[0]), op=MPI.MIN)
         step_wall = max(wall - self._wall_prev, 0.0)
         self._wall_prev = wall

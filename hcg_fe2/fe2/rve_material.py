@@ -215,7 +215,6 @@ class RVEMaterial(GaussPointMaterial):
         self.rve_iterations = np.zeros(self.n_points, np.int64)
         self.rve_time = 0.0
         self.failures: list = []
-        self.last_failure = ""      # why the last evaluation failed ("" if it did not)
         self._C_el = library.elastic_tangents(self.global_index) if n_points else np.zeros((6, 6))
 
     @property
