@@ -11,8 +11,9 @@ the runs' ``history.csv`` and ``run.json``:
 * per increment: active fraction, wall time per rank count, speed-up ``T1/TR`` and efficiency
   ``T1/(R·TR)``, and the load balance of the RVE part (fastest / slowest rank);
 * for the whole run: wall time, RVE equilibrium solves per second per core (inside the RVE
-  solver and overall), and whether the loads agree between the rank counts (they must: the
-  Gauss-point results do not depend on the partition).
+  solver and overall), and the largest difference of the reactions and displacements between
+  the rank counts, relative to the largest one (round-off: the Gauss-point results do not
+  depend on the partition, only the order of the sums over the ranks does).
 
 Run it on an otherwise idle machine: the figures are wall times.
 """
@@ -85,10 +86,23 @@ def main(argv=None):
               f"{st['rve_solves']} RVE solves, {st['rve_iterations']} RVE corrections; RVE solves per second per core: "
               f"{st['rve_solves'] / st['rve_time_s']:.1f} inside the RVE solver, {st['rve_solves'] / (wall * r):.1f} overall")
     for r in args.ranks[1:]:
-        same = all(a[k] == b[k] for a, b in zip(h0, runs[r][0]) for k in a if k.endswith(("_N", "_mm")))
         wall_b, wall_r = float(runs[base][1]["wall_time_s"]), float(runs[r][1]["wall_time_s"])
         print(f"whole run {base} → {r} ranks: speed-up {wall_b / wall_r:.2f}, efficiency "
-              f"{base * wall_b / (r * wall_r):.2f}; reactions and displacements identical: {same}")
+              f"{base * wall_b / (r * wall_r):.2f}; reactions and displacements differ by at most "
+              f"{partition_difference(h0, runs[r][0]):.1e} of the largest one")
+
+
+def partition_difference(a: list[dict], b: list[dict]) -> float:
+    """Largest difference of the surface reactions (``*_N``) and displacements (``*_mm``) of two
+    histories, relative to the largest reaction and displacement of the run (the near-zero
+    components differ by round-off: the sums over the ranks are taken in another order)."""
+    worst = 0.0
+    for unit in ("_N", "_mm"):
+        keys = [k for k in a[0] if "." in k and k.endswith(unit)]
+        scale = max(abs(float(row[k])) for row in a + b for k in keys)
+        diff = max(abs(float(x[k]) - float(y[k])) for x, y in zip(a, b) for k in keys)
+        worst = max(worst, diff / scale if scale > 0 else diff)
+    return worst
 
 
 if __name__ == "__main__":
