@@ -79,7 +79,7 @@ def main(argv=None):
             cols.append(f"{t_base / t:7.2f}  {base * t_base / (r * t):5.2f}  {bal:11.2f}")
         print("  ".join(cols))
     for r in args.ranks:
-        hist, info = runs[r]
+        info = runs[r][1]
         st = info["statistics"]["material"]
         wall = float(info["wall_time_s"])
         print(f"{r} rank(s): wall {wall:.1f} s (set-up {float(info['setup_time_s']):.1f} s), "
