@@ -32,12 +32,10 @@ from hcg_fe2.io.checkpoint import unpickled
 
 
 def rve_material(material):
-    """The RVEMaterial inside the wrappers (steel, adaptive activation)."""
+    """The RVEMaterial inside the wrappers (steel, adaptive activation) of a ``model = "rve"`` config."""
     m = material
     for name in ("concrete", "inner"):
         m = getattr(m, name, m)
-    if not hasattr(m, "solver"):
-        raise InputError("the configuration's material has no periodic RVEs (material.model must be 'rve')")
     return m
 
 
@@ -63,7 +61,12 @@ def main(argv=None):
         ap.error(f"no checkpoint {ckpt}")
     if any(c < 0 for c in args.max_cuts):
         ap.error(f"--max-cuts must be >= 0, got {args.max_cuts}")
-    cfg = resolve_config(args.config, args.set)
+    try:
+        cfg = resolve_config(args.config, args.set)
+    except InputError as exc:
+        ap.error(str(exc))
+    if cfg["material"].get("model") != "rve":
+        ap.error(f"{args.config}: material.model = {cfg['material'].get('model')!r}, this needs 'rve' (periodic RVEs)")
     m = cfg["mesh"]
     mesh = build_macro_mesh(make_shape(m.get("shape", "prism"), m.get("size")), float(m["element_size"]), MPI.COMM_SELF)
     with np.load(ckpt, allow_pickle=False) as z:
