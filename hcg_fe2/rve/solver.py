@@ -72,6 +72,11 @@ HOLD_AFTER_TOGGLES = 2
 #: ... provided the law jumps there by more than this fraction of σt (elastic facets do not).
 HOLD_JUMP_TOLERANCE = 1e-6
 
+#: After a bisection, the sub-increment is doubled again (up to its initial size) once this many
+#: successive sub-increments have converged: a hard spot of the path (a facet reaching its peak,
+#: a snap of the law) needs small steps, the path after it usually does not.
+REGROW_AFTER = 2
+
 #: Methods of :class:`SolverOptions`.
 METHODS = ("auto", "newton", "initial_stiffness", "explicit")
 
@@ -102,7 +107,8 @@ class SolverOptions:
         line_search: backtracking (Armijo on ‖r‖) for the Newton corrections.
         max_line_search: halvings of a Newton correction.
         max_cuts: bisections of a failing increment (the smallest sub-increment is
-            ``2^-max_cuts`` of it).
+            ``2^-max_cuts`` of it); after ``REGROW_AFTER`` converged sub-increments the
+            sub-increment is doubled again, up to its initial size.
         stress_tolerance: under stress control, |σ_i − σ*_i| ≤ stress_tolerance · max(σt, |σ|)
             is required as well.
         stagnation_tolerance: if the elastic iterations stagnate while the homogenized stress
@@ -487,7 +493,9 @@ class PeriodicRVESolver:
             n_split = max(1, int(math.ceil(float(np.max(np.abs(d_e))) / opt.max_strain_increment - 1e-12)))
         step = 1.0 / n_split
         min_step = step / 2 ** opt.max_cuts
+        base_step = step
         done = 0.0
+        streak = 0                      # successive converged sub-increments since the last cut
         start, q_start, e_start, s_start = c.facets, c.q, c.macro_strain, c.stress
         result = None
         while done < 1.0 - 1e-14:
@@ -509,12 +517,17 @@ class PeriodicRVESolver:
                 result.start = start
                 start, q_start, e_start = out, result.q, result.e
                 s_start = mandel_from_tensor(0.5 * (self.ws.sigma_full + self.ws.sigma_full.T)) / self.ops.volume
+                streak += 1
+                if streak >= REGROW_AFTER and step < base_step:
+                    step, streak = min(2.0 * step, base_step), 0
                 continue
             step *= 0.5
+            streak = 0
             status.cuts += 1
             if step < min_step * (1.0 - 1e-12):
-                status.reason = (f"no convergence after {opt.max_cuts} bisections (smallest sub-increment "
-                                 f"{min_step:.3g} of the increment): {result.reason}")
+                status.reason = (f"no convergence with the smallest sub-increment ({min_step:.3g} of the "
+                                 f"increment, max_cuts = {opt.max_cuts}, {status.cuts} bisections): "
+                                 f"{result.reason}")
                 self.stats["iterations"] += status.iterations
                 self.stats["factorizations"] += status.factorizations
                 skew, ratio = _skew(c.stress_full)
