@@ -309,6 +309,51 @@ def test_material_backtracking_converges_without_cutback(prism):
         NewtonOptions.from_dict({"material_backtracks": -1})
 
 
+def test_line_search_halves_a_correction_that_raises_the_residual(prism):
+    """``newton.line_search``: a correction that raises the free residual (here the second one,
+    overshot 4× on purpose) is halved until the residual falls below the one before it, so the
+    residuals after the first correction decrease monotonically; the attempt converges (no
+    cut-back) to the undisturbed solution, 1e-10. Without the line search the overshoot raises
+    the residual."""
+    def make(n, gi):
+        return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi)
+
+    bcs = clamped((0.01, 0.0, 0.06))
+    ref = MacroProblem(prism, make, bcs)
+    IncrementalSolver(ref, NewtonOptions(rtol=1e-12, atol=1e-10), StepOptions(grow_factor=1.0)).advance_to(
+        1.0, nominal_increment=0.5)
+    for searches in (0, 4):
+        a = MacroProblem(prism, make, bcs)
+        calls = {"n": 0}
+        orig = a.solve_correction
+
+        def overshooting(orig=orig, calls=calls, a=a):
+            calls["n"] += 1
+            du = orig()
+            if calls["n"] == 2:            # the second correction of the first increment, × 4
+                a.u.vector.axpy(-3.0, a.du)
+                a.du.scale(4.0)
+                a.u.x.scatter_forward()
+                du *= 4.0
+            return du
+
+        a.solve_correction = overshooting
+        s = IncrementalSolver(a, NewtonOptions(rtol=1e-12, atol=1e-10, line_search=searches),
+                              StepOptions(grow_factor=1.0))
+        s.advance_to(1.0, nominal_increment=0.5)
+        r = s.records[0].residuals
+        print(f"line_search = {searches}: residuals " + " ".join(f"{x:.1e}" for x in r))
+        assert s.total_cutbacks == 0
+        d = np.abs(a.u.x.array - ref.u.x.array).max() / np.abs(ref.u.x.array).max()
+        assert d < 1e-10, (searches, d)
+        if searches:
+            assert all(y < x for x, y in zip(r[1:], r[2:])), r
+        else:
+            assert r[2] > r[1], r
+    with pytest.raises(InputError, match="newton.line_search"):
+        NewtonOptions.from_dict({"line_search": 21})
+
+
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
     """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
     state is untouched, and the retried (halved) increments give bitwise the direct result."""

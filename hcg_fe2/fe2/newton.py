@@ -59,6 +59,11 @@ class NewtonOptions:
             (a Gauss point cannot reach its trial strain), halve that correction and evaluate
             again, at most this many times, before the attempt fails (and the increment is
             cut back). 0 (default): fail at once.
+        line_search: when the free residual after a correction exceeds the one before it
+            (from the second correction on), halve that correction and evaluate again, at most
+            this many times; the first halving with a smaller residual is kept, else the last
+            one. It breaks the two-cycles of Newton on the piecewise-smooth RVE response
+            (facets switching between loading and unloading). 0 (default): full corrections.
     """
 
     rtol: float = 1e-8
@@ -68,6 +73,7 @@ class NewtonOptions:
     divergence_factor: float = 1e6
     rate_floor: float = 1e-13
     material_backtracks: int = 0
+    line_search: int = 0
 
     @classmethod
     def from_dict(cls, d: dict) -> "NewtonOptions":
@@ -79,6 +85,8 @@ class NewtonOptions:
             raise InputError(f"newton.max_iterations = {o.max_iterations!r} must be an integer >= 1")
         if not (isinstance(o.material_backtracks, int) and 0 <= o.material_backtracks <= 20):
             raise InputError(f"newton.material_backtracks = {o.material_backtracks!r} must be an integer in [0, 20]")
+        if not (isinstance(o.line_search, int) and 0 <= o.line_search <= 20):
+            raise InputError(f"newton.line_search = {o.line_search!r} must be an integer in [0, 20]")
         return o
 
 
@@ -146,6 +154,21 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
                                 "material failure", failed)
         norms = problem.assemble()
         r = norms["free"]
+        searched = 0
+        while (searched < options.line_search and k >= 2 and math.isfinite(r) and r > residuals[-1]):
+            searched += 1          # u_k = u_{k-1} − du/2^s
+            problem.backtrack(0.5 ** searched)
+            du *= 0.5
+            increments[-1] = du
+            ok, failed = problem.update_material()
+            if not ok:
+                return NewtonResult(False, k, residuals, increments, convergence_orders(residuals),
+                                    "material failure", failed)
+            norms = problem.assemble()
+            r = norms["free"]
+        if searched:
+            log.info("    correction %d halved %d time(s) (line search): |R| = %.3e after %.3e", k, searched, r,
+                     residuals[-1])
         residuals.append(r)
         if not math.isfinite(r) or not math.isfinite(norms["bc"]):
             return NewtonResult(False, k, residuals, increments, [], "non-finite residual")

@@ -66,7 +66,7 @@ SCHEMA = {
     "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
              "easy_iterations": ANY},
     "newton": {"rtol": ANY, "atol": ANY, "stol": ANY, "max_iterations": ANY, "divergence_factor": ANY,
-               "rate_floor": ANY, "material_backtracks": ANY},
+               "rate_floor": ANY, "material_backtracks": ANY, "line_search": ANY},
     "reinforcement": ANY,  # the table of the discrete runs (docs/reinforcement.md), smeared: docs/fe2.md
     "output": {"fields_every": ANY, "checkpoint_every": ANY, "xdmf": ANY,
                "monitor": [{"surface": ANY, "region": ANY, "name": ANY}],
