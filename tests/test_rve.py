@@ -506,3 +506,42 @@ def test_softening_without_kept_factorization():
     print(f"keep_factorization false vs true: equal up to the peak ({sig[k_peak]:.3f} MPa at increment "
           f"{k_peak + 1}), then dissipation within {100 * worst:.2f} %; σ11 at the end {sig[-1]:.3f} / "
           f"{sig_f[-1]:.3f} MPa")
+
+
+def test_sub_increment_grows_back_after_bisection(ops50):
+    """Bisection with regrowth: a hard spot of the path (here forced: a sub-increment that
+    crosses 30 % of the increment fails unless it spans at most 1/16 of it) is passed with the
+    small sub-increment, after which it doubles every two converged sub-increments: 4 halvings
+    and 7 sub-increments (0.25, 0.3125, 0.375, 0.5, 0.625, 0.875, 1), where keeping 1/16 would
+    take 13. The increment is elastic, so the sub-stepped state equals the direct one to
+    round-off; with max_cuts = 3 the smallest sub-increment (1/8) cannot pass and the update
+    fails, naming max_cuts."""
+    from hcg_fe2.rve import solver as rs
+
+    e = 0.2 * DIRECTION
+    direct = PeriodicRVESolver(ops50, MAT, SolverOptions(tolerance=1e-13)).update(e)
+    assert direct.converged and direct.status.substeps == 1
+
+    def hard_spot(s):
+        orig, done = s._equilibrate, {"x": 0.0}
+
+        def wrapped(start, q0, e0, out, status, ctrl=None):
+            frac = float(e0[0] / e[0])
+            if done["x"] < 0.3 < frac and frac - done["x"] > 1.0 / 16 + 1e-12:
+                return rs._Equilibrium(False, q0, e0, None, None, False, "forced hard spot")
+            res = orig(start, q0, e0, out, status, ctrl)
+            if res.ok:
+                done["x"] = frac
+            return res
+
+        s._equilibrate = wrapped
+        return s
+
+    s = hard_spot(PeriodicRVESolver(ops50, MAT, SolverOptions(tolerance=1e-13)))
+    r = s.update(e)
+    assert r.converged and r.status.cuts == 4 and r.status.substeps == 7, (r.status.cuts, r.status.substeps)
+    assert np.max(np.abs(r.stress - direct.stress)) <= 1e-10 * np.max(np.abs(direct.stress))
+    assert np.allclose(r.tangent, direct.tangent, rtol=0.0, atol=1e-10 * np.max(np.abs(direct.tangent)))
+    s3 = hard_spot(PeriodicRVESolver(ops50, MAT, SolverOptions(tolerance=1e-13, max_cuts=3)))
+    r3 = s3.update(e)
+    assert not r3.converged and "max_cuts = 3" in r3.status.reason and r3.trial is None
