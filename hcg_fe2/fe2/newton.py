@@ -61,8 +61,8 @@ class NewtonOptions:
             cut back). 0 (default): fail at once.
         line_search: when the free residual after a correction exceeds the one before it
             (from the second correction on), halve that correction and evaluate again, at most
-            this many times; the first halving with a smaller residual is kept, else the last
-            one. It breaks the two-cycles of Newton on the piecewise-smooth RVE response
+            this many times; the first halving with a smaller residual is kept, else the best
+            of the tried iterates (a halving where a Gauss point fails counts as the worst). It breaks the two-cycles of Newton on the piecewise-smooth RVE response
             (facets switching between loading and unloading). 0 (default): full corrections.
     """
 
@@ -154,12 +154,20 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
                                 "material failure", failed)
         norms = problem.assemble()
         r = norms["free"]
-        searched = 0
-        while (searched < options.line_search and k >= 2 and math.isfinite(r) and r > residuals[-1]):
-            searched += 1          # u_k = u_{k-1} − du/2^s
-            problem.backtrack(0.5 ** searched)
-            du *= 0.5
-            increments[-1] = du
+        searched, frac, full = 0, 1.0, (increments[-1] if increments else 0.0)
+        best_r, best_frac = (r if math.isfinite(r) else math.inf), 1.0
+        while searched < options.line_search and k >= 2 and not r < residuals[-1]:
+            searched += 1          # u_k = u_{k-1} − frac·du with frac = 2^-searched
+            problem.backtrack(0.5 * frac)
+            frac *= 0.5
+            ok, failed = problem.update_material()
+            norms = problem.assemble() if ok else None
+            r = norms["free"] if ok else math.inf
+            if math.isfinite(r) and r < best_r:
+                best_r, best_frac = r, frac
+        if searched and not r < residuals[-1] and best_frac != frac:
+            problem.backtrack(frac - best_frac)      # no halving got below: back to the best iterate
+            frac = best_frac
             ok, failed = problem.update_material()
             if not ok:
                 return NewtonResult(False, k, residuals, increments, convergence_orders(residuals),
@@ -167,8 +175,9 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
             norms = problem.assemble()
             r = norms["free"]
         if searched:
-            log.info("    correction %d halved %d time(s) (line search): |R| = %.3e after %.3e", k, searched, r,
-                     residuals[-1])
+            du = increments[-1] = full * frac
+            log.info("    correction %d scaled by %g (line search, %d halving(s)): |R| = %.3e after %.3e", k, frac,
+                     searched, r, residuals[-1])
         residuals.append(r)
         if not math.isfinite(r) or not math.isfinite(norms["bc"]):
             return NewtonResult(False, k, residuals, increments, [], "non-finite residual")
