@@ -163,7 +163,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             print(f"    [{regularization}, h = {h:g}] λ = {rec.load_factor:.4f}: u = {u:.5f} mm, F = {f:.1f} N, "
                   f"{rec.iterations} Newton, {rec.attempts} attempt(s), {rec.wall_time:.1f} s", flush=True)
 
-    s = IncrementalSolver(p, NewtonOptions(rtol=1e-6, max_iterations=15), StepOptions(max_cutbacks=4, grow_factor=1.0),
+    s = IncrementalSolver(p, NewtonOptions(rtol=args.rtol, max_iterations=15, line_search=args.line_search),
+                          StepOptions(max_cutbacks=4),
                           on_step=on_step)
     stop = ""
     try:
@@ -212,6 +213,31 @@ def plot(results, path, title):
     plt.close(fig)
 
 
+def merge(args):
+    """Plot the runs of several output folders (e.g. one process per regularization) on one PNG."""
+    results, case = [], None
+    for d in args.merge:
+        f = Path(d) / "summary.json"
+        if not f.is_file():
+            raise SystemExit(f"--merge: no {f}")
+        s = json.loads(f.read_text())
+        if case not in (None, s["args"]["case"]):
+            raise SystemExit(f"--merge: {f} is case {s['args']['case']!r}, the others {case!r}")
+        case = s["args"]["case"]
+        results += s["results"]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results.sort(key=lambda r: (-r["element_size"], r["regularization"]))
+    (out / "summary.json").write_text(json.dumps({"merged": args.merge, "results": results}, indent=1))
+    plot(results, out / "curves.png", "bar in tension" if case == "tension" else "three-point bending")
+    for r in results:
+        print(f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}: peak {r['peak_N']:.1f} N, "
+              f"∫F du = {r['external_work_Nmm']:.3f} N·mm, RVE dissipation {r['rve_dissipation_Nmm']:.3f} N·mm to "
+              f"u = {r['last_deflection_mm']:.4f} mm (F = {r['last_load_N']:.1f} N)"
+              + (f"; stopped: {r['stopped']}" if r["stopped"] else ""))
+    print(f"wrote {out / 'curves.png'}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=("tension", "bending"), default="tension")
@@ -227,13 +253,20 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=40)
     ap.add_argument("--box-length", type=float, default=48.0, help="RVE edge L, mm (≥ 4 da = 48 mm)")
     ap.add_argument("--out", default="results/bench_fe2_regularization")
+    ap.add_argument("--log-level", default="WARNING", choices=("DEBUG", "INFO", "WARNING"))
+    ap.add_argument("--line-search", type=int, default=3, help="[newton] line_search: halvings of a correction that increases the residual")
+    ap.add_argument("--rtol", type=float, default=1e-4, help="[newton] rtol: macro residual relative to |F_int|")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                    help="no runs: plot the summary.json of these output folders together into --out")
     args = ap.parse_args(argv)
+    if args.merge:
+        return merge(args)
     if args.size is None:
         args.size = [12.5, 12.5, 100.0] if args.case == "tension" else [300.0, 50.0, 75.0]
     if args.delta is None:
         args.delta = 0.2 if args.case == "tension" else 0.3
     comm = MPI.COMM_WORLD
-    setup_logging("WARNING", comm)
+    setup_logging(args.log_level, comm)
     spec = RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=args.box_length, seed=1,
                    realizations=1, solver={"backend": "superlu"})
     RVELibrary(spec).realization(spec.seed)
