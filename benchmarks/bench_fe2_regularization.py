@@ -29,9 +29,19 @@ Full studies (hours on 2 cores)::
     mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2_regularization.py \\
         --case bending --element-sizes 18.75 9.375 4.6875 --steps 40
 
-Coarse run (not yet completed on the 2-core VM, see docs/results.md)::
+The tension study of docs/results.md ("Objective softening in FE²"), one process per
+regularization on the two cores, then one plot::
 
-    .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 --steps 25
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 \
+        --regularizations none --steps 32 --delta 0.08 --out results/reg_tension_none
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 \
+        --regularizations crack_band --steps 32 --delta 0.08 --out results/reg_tension_cb
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --merge results/reg_tension_none \
+        results/reg_tension_cb --out results/reg_tension
+
+Macro Newton: ``--rtol`` (default 1e-4 of |F_int|) and ``--line-search`` (default 3 halvings),
+because past the peak the piecewise-smooth RVE response makes full Newton corrections cycle
+(docs/fe2.md, "Newton with cut-backs").
 """
 from __future__ import annotations
 
