@@ -276,10 +276,9 @@ def test_cutback_restores_committed_state_exactly(prism):
           "direct run")
 
 
-def test_material_backtracking_converges_without_cutback(prism):
-    """``newton.material_backtracks``: a Gauss-point failure at the iterate after the second
-    correction (forced once) halves that correction instead of failing the attempt; Newton then
-    converges in the same attempt (no cut-back) to the solution of an undisturbed run, 1e-10."""
+def _hardening_reference(prism):
+    """(material factory, BCs, converged reference problem) of the hardening-damage prism run
+    that the Newton safeguards are checked against (two increments of 0.5)."""
     def make(n, gi):
         return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi)
 
@@ -287,6 +286,14 @@ def test_material_backtracking_converges_without_cutback(prism):
     ref = MacroProblem(prism, make, bcs)
     IncrementalSolver(ref, NewtonOptions(rtol=1e-12, atol=1e-10), StepOptions(grow_factor=1.0)).advance_to(
         1.0, nominal_increment=0.5)
+    return make, bcs, ref
+
+
+def test_material_backtracking_converges_without_cutback(prism):
+    """``newton.material_backtracks``: a Gauss-point failure at the iterate after the second
+    correction (forced once) halves that correction instead of failing the attempt; Newton then
+    converges in the same attempt (no cut-back) to the solution of an undisturbed run, 1e-10."""
+    make, bcs, ref = _hardening_reference(prism)
     for backtracks, expect_cutbacks in ((0, 1), (2, 0)):
         a = MacroProblem(prism, make, bcs)
         calls = {"n": 0}
@@ -315,13 +322,7 @@ def test_line_search_halves_a_correction_that_raises_the_residual(prism):
     residuals after the first correction decrease monotonically; the attempt converges (no
     cut-back) to the undisturbed solution, 1e-10. Without the line search the overshoot raises
     the residual."""
-    def make(n, gi):
-        return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi)
-
-    bcs = clamped((0.01, 0.0, 0.06))
-    ref = MacroProblem(prism, make, bcs)
-    IncrementalSolver(ref, NewtonOptions(rtol=1e-12, atol=1e-10), StepOptions(grow_factor=1.0)).advance_to(
-        1.0, nominal_increment=0.5)
+    make, bcs, ref = _hardening_reference(prism)
     for searches in (0, 4):
         a = MacroProblem(prism, make, bcs)
         calls = {"n": 0}
