@@ -245,7 +245,28 @@ def merge(args):
               f"∫F du = {r['external_work_Nmm']:.3f} N·mm, RVE dissipation {r['rve_dissipation_Nmm']:.3f} N·mm to "
               f"u = {r['last_deflection_mm']:.4f} mm (F = {r['last_load_N']:.1f} N)"
               + (f"; stopped: {r['stopped']}" if r["stopped"] else ""))
+    # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
+    # displacement of all runs (runs that stopped early are compared where they all got to)
+    u_common = min(r["last_deflection_mm"] for r in results)
+    for reg in sorted({r["regularization"] for r in results}):
+        rs = [r for r in results if r["regularization"] == reg]
+        peaks = [r["peak_N"] for r in rs]
+        works = [work_until(np.array(r["curve"]), u_common) for r in rs]
+        print(f"{reg}: peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
+              f"{100 * (max(peaks) / min(peaks) - 1):.1f} %); ∫F du to u = {u_common:.4f} mm: "
+              + " / ".join(f"{x:.2f}" for x in works) + f" N·mm (spread {100 * (max(works) / min(works) - 1):.1f} %)"
+              + f" for h = " + " / ".join(f"{r['element_size']:g}" for r in rs) + " mm")
     print(f"wrote {out / 'curves.png'}")
+
+
+def work_until(curve, u_end):
+    """∫F du of a (u, F) curve from 0 to ``u_end`` (trapezoids, the last one cut at u_end)."""
+    u, f = curve[:, 0], curve[:, 1]
+    keep = u <= u_end
+    uu, ff = u[keep], f[keep]
+    if uu[-1] < u_end:
+        uu, ff = np.append(uu, u_end), np.append(ff, np.interp(u_end, u, f))
+    return float(np.sum(0.5 * (ff[1:] + ff[:-1]) * np.diff(uu)))
 
 
 def main(argv=None):
