@@ -169,7 +169,12 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         f = sign * p.reactions()[loaded][2]
         u = sign * p.surface_displacements()[loaded][2]
         rows.append((u, f))
-        if comm.rank == 0:
+        if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
+            partial = {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "curve": rows,
+                       "stopped": f"interrupted after λ = {rec.load_factor:.6g} (partial record)"}
+            tmp = Path(args.out) / f".partial_{regularization}_h{h:g}.json"
+            tmp.write_text(json.dumps(partial))
+            tmp.replace(Path(args.out) / f"partial_{regularization}_h{h:g}.json")
             print(f"    [{regularization}, h = {h:g}] λ = {rec.load_factor:.4f}: u = {u:.5f} mm, F = {f:.1f} N, "
                   f"{rec.iterations} Newton, {rec.attempts} attempt(s), {rec.wall_time:.1f} s", flush=True)
 
@@ -189,6 +194,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     hmax = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).max()) if vol.size else 0.0, op=MPI.MAX)
     wall = time.perf_counter() - t0
     p.destroy()
+    if comm.rank == 0:
+        (Path(args.out) / f"partial_{regularization}_h{h:g}.json").unlink(missing_ok=True)
     c = np.array(rows)
     k = int(np.argmax(c[:, 1]))
     work = float(np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])))
@@ -235,6 +242,14 @@ def merge(args):
             raise SystemExit(f"--merge: {f} is case {s['args']['case']!r}, the others {case!r}")
         case = s["args"]["case"]
         results += s["results"]
+        for part in sorted(Path(d).glob("partial_*.json")):    # a run stopped before its summary
+            r = json.loads(part.read_text())
+            c = np.array(r["curve"])
+            k = int(np.argmax(c[:, 1]))
+            r.update(peak_N=float(c[k, 1]), deflection_at_peak_mm=float(c[k, 0]), last_deflection_mm=float(c[-1, 0]),
+                     last_load_N=float(c[-1, 1]), external_work_Nmm=work_until(c, float(c[-1, 0])),
+                     rve_dissipation_Nmm=float("nan"))
+            results.append(r)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results.sort(key=lambda r: (-r["element_size"], r["regularization"]))
