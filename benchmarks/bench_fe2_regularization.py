@@ -261,10 +261,10 @@ def merge(args):
               f"u = {r['last_deflection_mm']:.4f} mm (F = {r['last_load_N']:.1f} N)"
               + (f"; stopped: {r['stopped']}" if r["stopped"] else ""))
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
-    # displacement of all runs (runs that stopped early are compared where they all got to)
-    u_common = min(r["last_deflection_mm"] for r in results)
+    # displacement of its runs (runs that stopped early are compared where they all got to)
     for reg in sorted({r["regularization"] for r in results}):
         rs = [r for r in results if r["regularization"] == reg]
+        u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
         works = [work_until(np.array(r["curve"]), u_common) for r in rs]
         print(f"{reg}: peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
