@@ -62,8 +62,9 @@ class NewtonOptions:
         line_search: when the free residual after a correction exceeds the one before it
             (from the second correction on), halve that correction and evaluate again, at most
             this many times; the first halving with a smaller residual is kept, else the best
-            of the tried iterates (a halving where a Gauss point fails counts as the worst). It breaks the two-cycles of Newton on the piecewise-smooth RVE response
-            (facets switching between loading and unloading). 0 (default): full corrections.
+            of the tried iterates (a halving where a Gauss point fails counts as the worst).
+            It breaks the two-cycles of Newton on the piecewise-smooth RVE response (facets
+            switching between loading and unloading). 0 (default): full corrections.
     """
 
     rtol: float = 1e-8
