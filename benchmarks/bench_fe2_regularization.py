@@ -196,14 +196,16 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     p.destroy()
     if comm.rank == 0:
         (Path(args.out) / f"partial_{regularization}_h{h:g}.json").unlink(missing_ok=True)
-    c = np.array(rows)
-    k = int(np.argmax(c[:, 1]))
-    work = float(np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])))
     return {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
-            "peak_N": float(c[k, 1]), "deflection_at_peak_mm": float(c[k, 0]), "last_deflection_mm": float(c[-1, 0]),
-            "last_load_N": float(c[-1, 1]), "external_work_Nmm": work, "rve_dissipation_Nmm": diss, "wall_s": wall,
-            "curve": c.tolist()}
+            **curve_figures(np.array(rows)), "rve_dissipation_Nmm": diss, "wall_s": wall}
+
+
+def curve_figures(c):
+    """Peak, last point and external work ∫F du of a (u, F) curve (n, 2)."""
+    k = int(np.argmax(c[:, 1]))
+    return {"peak_N": float(c[k, 1]), "deflection_at_peak_mm": float(c[k, 0]), "last_deflection_mm": float(c[-1, 0]),
+            "last_load_N": float(c[-1, 1]), "external_work_Nmm": work_until(c, float(c[-1, 0])), "curve": c.tolist()}
 
 
 def plot(results, path, title):
@@ -235,21 +237,18 @@ def merge(args):
     results, case = [], None
     for d in args.merge:
         f = Path(d) / "summary.json"
-        if not f.is_file():
-            raise SystemExit(f"--merge: no {f}")
-        s = json.loads(f.read_text())
-        if case not in (None, s["args"]["case"]):
-            raise SystemExit(f"--merge: {f} is case {s['args']['case']!r}, the others {case!r}")
-        case = s["args"]["case"]
-        results += s["results"]
-        for part in sorted(Path(d).glob("partial_*.json")):    # a run stopped before its summary
+        parts = sorted(Path(d).glob("partial_*.json"))          # runs stopped before their summary
+        if not f.is_file() and not parts:
+            raise SystemExit(f"--merge: no {f} and no partial_*.json in {d}")
+        if f.is_file():
+            s = json.loads(f.read_text())
+            if case not in (None, s["args"]["case"]):
+                raise SystemExit(f"--merge: {f} is case {s['args']['case']!r}, the others {case!r}")
+            case = s["args"]["case"]
+            results += s["results"]
+        for part in parts:
             r = json.loads(part.read_text())
-            c = np.array(r["curve"])
-            k = int(np.argmax(c[:, 1]))
-            r.update(peak_N=float(c[k, 1]), deflection_at_peak_mm=float(c[k, 0]), last_deflection_mm=float(c[-1, 0]),
-                     last_load_N=float(c[-1, 1]), external_work_Nmm=work_until(c, float(c[-1, 0])),
-                     rve_dissipation_Nmm=float("nan"))
-            results.append(r)
+            results.append({**r, **curve_figures(np.array(r["curve"])), "rve_dissipation_Nmm": float("nan")})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results.sort(key=lambda r: (-r["element_size"], r["regularization"]))
@@ -270,7 +269,7 @@ def merge(args):
         print(f"{reg}: peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
               f"{100 * (max(peaks) / min(peaks) - 1):.1f} %); ∫F du to u = {u_common:.4f} mm: "
               + " / ".join(f"{x:.2f}" for x in works) + f" N·mm (spread {100 * (max(works) / min(works) - 1):.1f} %)"
-              + f" for h = " + " / ".join(f"{r['element_size']:g}" for r in rs) + " mm")
+              + " for h = " + " / ".join(f"{r['element_size']:g}" for r in rs) + " mm")
     print(f"wrote {out / 'curves.png'}")
 
 
