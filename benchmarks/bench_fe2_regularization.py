@@ -43,10 +43,23 @@ Full studies (hours on 2 cores)::
 The notched-beam study of docs/results.md ("notched beam in three-point bending"), one process
 per run, H = 12.5, 6.25, 3.125 (and ``--regularizations none``)::
 
-    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 30 --delta 0.3 \
-        --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --rtol 1e-2 --material-backtracks 3 \
-        --newton-retry --element-sizes H --regularizations crack_band_post_peak --band-width projected \
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 30 --delta 0.3 \\
+        --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --rtol 1e-2 --material-backtracks 3 \\
+        --newton-retry --element-sizes H --regularizations crack_band_post_peak --band-width projected \\
         --out results/reg_notched_pp_hH
+
+The same beam with one forward-Euler correction per increment (``--scheme forward_euler``,
+docs/fe2.md "Forward Euler with equilibrium correction"), 120 increments of 2.5 µm (and 240 of
+1.25 µm for the step check), then one plot::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 120 --delta 0.3 \\
+        --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --scheme forward_euler \\
+        --newton-retry --element-sizes H --regularizations crack_band_post_peak --band-width projected \\
+        --out results/fe_notched_pp_hH
+    (the same with --regularizations none --out results/fe_notched_none_hH)
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --merge results/fe_notched_pp_h12.5 \\
+        results/fe_notched_pp_h6.25 results/fe_notched_pp_h3.125 results/fe_notched_none_h12.5 \\
+        results/fe_notched_none_h6.25 --out results/fe_notched
 
 The tension study of docs/results.md ("Objective softening in FE²"), one process per
 regularization on the two cores, then one plot::
@@ -263,11 +276,13 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     t0 = time.perf_counter()
     p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded])
     rows = [(0.0, 0.0)]
+    left = [0.0]    # largest free residual an accepted increment left (N)
 
     def on_step(rec):
         f = sign * p.reactions()[loaded][2]
         u = sign * p.surface_displacements()[loaded][2]
         rows.append((u, f))
+        left[0] = max(left[0], rec.residuals[-1] if rec.residuals else 0.0)
         if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
             partial = {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "curve": rows,
                        "stopped": f"interrupted after λ = {rec.load_factor:.6g} (partial record)"}
@@ -275,10 +290,11 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             tmp.write_text(json.dumps(partial))
             tmp.replace(Path(args.out) / f"partial_{regularization}_h{h:g}.json")
             print(f"    [{regularization}, h = {h:g}] λ = {rec.load_factor:.4f}: u = {u:.5f} mm, F = {f:.1f} N, "
-                  f"{rec.iterations} Newton, {rec.attempts} attempt(s), {rec.wall_time:.1f} s", flush=True)
+                  f"{rec.iterations} Newton, {rec.attempts} attempt(s), |R| = {rec.residuals[-1]:.2e} N, "
+                  f"{rec.wall_time:.1f} s", flush=True)
 
     s = IncrementalSolver(p, NewtonOptions(rtol=args.rtol, max_iterations=15, line_search=args.line_search,
-                                                material_backtracks=args.material_backtracks),
+                                           material_backtracks=args.material_backtracks, scheme=args.scheme),
                           StepOptions(max_cutbacks=4),
                           on_step=on_step)
     stop = ""
@@ -304,6 +320,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     return {"element_size": h, "regularization": regularization, "band_width": args.band_width if post_peak else "",
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
+            "scheme": args.scheme, "max_residual_left_N": left[0],
             **curve_figures(np.array(rows)), "rve_dissipation_Nmm": diss, "wall_s": wall}
 
 
@@ -433,6 +450,9 @@ def main(argv=None):
     ap.add_argument("--material-backtracks", type=int, default=0,
                     help="[newton] material_backtracks: halvings of a correction whose iterate an RVE cannot reach")
     ap.add_argument("--rtol", type=float, default=1e-4, help="[newton] rtol: macro residual relative to |F_int|")
+    ap.add_argument("--scheme", default="newton", choices=("newton", "forward_euler"),
+                    help="[newton] scheme: Newton iterations, or one forward-Euler correction per increment "
+                         "(use many small increments; the residual each leaves is printed)")
     ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                     help="no runs: plot the summary.json of these output folders together into --out")
     args = ap.parse_args(argv)

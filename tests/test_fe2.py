@@ -19,7 +19,7 @@ from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial, StrainNormIndicator
 from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, isotropic_tangent
 from hcg_fe2.rve.spec import point_seed
-from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions, convergence_orders
+from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions, convergence_orders, newton_solve
 from hcg_fe2.fe2.problem import AffineDisplacement, Dirichlet, MacroProblem
 
 COMM = MPI.COMM_SELF
@@ -353,6 +353,47 @@ def test_line_search_halves_a_correction_that_raises_the_residual(prism):
             assert r[2] > r[1], r
     with pytest.raises(InputError, match="newton.line_search"):
         NewtonOptions.from_dict({"line_search": 21})
+
+
+def test_forward_euler_scheme_converges_to_newton_and_carries_its_residual(prism):
+    """``newton.scheme = "forward_euler"``: one correction per increment with the committed
+    tangent and the committed out-of-balance force. On a linear material one increment is the
+    exact solution (1e-10). On the hardening-damage prism the end state converges to the Newton
+    solution as the increment shrinks (N = 4 … 32 increments: errors fall monotonically, below
+    1e-6 at N = 32), no increment is cut back, and the residual an increment leaves is the one
+    the next increment starts from: a Newton solve at the same load factor starts from the
+    recorded residual (1e-9 relative) and removes it. With 12 corrections per increment it stops
+    at the Newton tolerances, on the Newton solution (1e-10)."""
+    lin = [MacroProblem(prism, lambda n, gi: IsotropicElastic(30e3, 0.2, n, gi), clamped((0.01, 0.0, 0.06)))
+           for _ in range(2)]
+    IncrementalSolver(lin[0], NewtonOptions(rtol=1e-12, atol=1e-10)).advance_to(1.0)
+    IncrementalSolver(lin[1], NewtonOptions(scheme="forward_euler")).advance_to(1.0)
+    d_lin = np.abs(lin[1].u.x.array - lin[0].u.x.array).max() / np.abs(lin[0].u.x.array).max()
+    assert d_lin < 1e-10, d_lin
+    make, bcs, ref = _hardening_reference(prism)
+    errors = []
+    for n in (4, 8, 16, 32):
+        a = MacroProblem(prism, make, bcs)
+        s = IncrementalSolver(a, NewtonOptions(scheme="forward_euler"), StepOptions(grow_factor=1.0))
+        recs = s.advance_to(1.0, nominal_increment=1.0 / n)
+        assert len(recs) == n and s.total_cutbacks == 0 and all(r.iterations == 1 for r in recs)
+        errors.append(np.abs(a.u.x.array - ref.u.x.array).max() / np.abs(ref.u.x.array).max())
+        left = recs[-1].residuals[-1]
+        res = newton_solve(a, NewtonOptions(rtol=1e-12, atol=1e-10))
+        assert res.converged and abs(res.residuals[0] - left) <= 1e-9 * left, (res.residuals[0], left)
+    # with enough corrections the scheme stops at the Newton tolerances: the Newton solution
+    a = MacroProblem(prism, make, bcs)
+    IncrementalSolver(a, NewtonOptions(scheme="forward_euler", corrections=12, rtol=1e-12, atol=1e-10),
+                      StepOptions(grow_factor=1.0)).advance_to(1.0, nominal_increment=0.5)
+    d_newton = np.abs(a.u.x.array - ref.u.x.array).max() / np.abs(ref.u.x.array).max()
+    assert d_newton < 1e-10, d_newton
+    print("forward Euler, |u − u_Newton|/|u| for N = 4, 8, 16, 32: " + " ".join(f"{e:.1e}" for e in errors)
+          + f"; linear material, one increment: {d_lin:.1e}")
+    assert all(b < a for a, b in zip(errors, errors[1:])) and errors[-1] < 1e-6, errors
+    with pytest.raises(InputError, match="newton.scheme"):
+        NewtonOptions.from_dict({"scheme": "euler"})
+    with pytest.raises(InputError, match="newton.corrections"):
+        NewtonOptions.from_dict({"scheme": "forward_euler", "corrections": 0})
 
 
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):

@@ -36,6 +36,10 @@ __all__ = ["NewtonOptions", "NewtonResult", "StepOptions", "StepRecord", "Increm
            "newton_solve", "convergence_orders", "ConvergenceError"]
 
 
+#: Nonlinear schemes of the macro increment (NewtonOptions.scheme).
+SCHEMES = ("newton", "forward_euler")
+
+
 class ConvergenceError(RuntimeError):
     """The load path could not be continued (too many cut-backs)."""
 
@@ -65,6 +69,16 @@ class NewtonOptions:
             of the tried iterates (a halving where a Gauss point fails counts as the worst).
             It breaks the two-cycles of Newton on the piecewise-smooth RVE response (facets
             switching between loading and unloading). 0 (default): full corrections.
+        scheme: ``"newton"`` (default): iterate to the tolerances above. ``"forward_euler"``:
+            ``corrections`` corrections per increment, the first with the tangent of the
+            committed state and the committed state's out-of-balance force in the right-hand
+            side (forward Euler with equilibrium correction), the others Newton corrections;
+            the increment is accepted after them (earlier if the tolerances above are met) once
+            every Gauss point reaches its strain, and the residual left is recorded and carried
+            into the next increment (docs/fe2.md, "Forward Euler with equilibrium correction").
+            max_iterations, line_search and material_backtracks are not used (a material
+            failure cuts the increment back).
+        corrections: corrections per increment of the ``"forward_euler"`` scheme (≥ 1).
     """
 
     rtol: float = 1e-8
@@ -75,6 +89,8 @@ class NewtonOptions:
     rate_floor: float = 1e-13
     material_backtracks: int = 0
     line_search: int = 0
+    scheme: str = "newton"
+    corrections: int = 1
 
     @classmethod
     def from_dict(cls, d: dict) -> "NewtonOptions":
@@ -88,6 +104,10 @@ class NewtonOptions:
             raise InputError(f"newton.material_backtracks = {o.material_backtracks!r} must be an integer in [0, 20]")
         if not (isinstance(o.line_search, int) and 0 <= o.line_search <= 20):
             raise InputError(f"newton.line_search = {o.line_search!r} must be an integer in [0, 20]")
+        if o.scheme not in SCHEMES:
+            raise InputError(f"newton.scheme = {o.scheme!r} must be one of {', '.join(SCHEMES)}")
+        if not (isinstance(o.corrections, int) and 1 <= o.corrections <= 100):
+            raise InputError(f"newton.corrections = {o.corrections!r} must be an integer in [1, 100]")
         return o
 
 
@@ -101,7 +121,7 @@ class NewtonResult:
         residuals: free-DOF residual norms (N), one per material evaluation.
         increments: |du| of every correction (mm).
         rates: observed convergence orders.
-        reason: "converged", "material failure", "max iterations", "diverged", "non-finite
+        reason: "converged", "accepted" (forward Euler: after its corrections), "material failure", "max iterations", "diverged", "non-finite
             residual" or "linear solve failed".
         failed_points: Gauss points that failed (all ranks), at the last evaluation.
     """
@@ -138,10 +158,12 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
     residuals, increments = [], []
     r_first = None
     du = None
-    for k in range(options.max_iterations + 1):
+    euler = options.scheme == "forward_euler"
+    n_iter = options.corrections if euler else options.max_iterations
+    for k in range(n_iter + 1):
         ok, failed = problem.update_material()
         halvings = 0
-        while not ok and du is not None and halvings < options.material_backtracks:
+        while not ok and du is not None and not euler and halvings < options.material_backtracks:
             halvings += 1          # u_k = u_{k-1} − du/2^h: take back half of what is left
             problem.backtrack(0.5 ** halvings)
             du *= 0.5
@@ -157,7 +179,7 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
         r = norms["free"]
         searched, frac, full = 0, 1.0, (increments[-1] if increments else 0.0)
         best_r, best_frac = (r if math.isfinite(r) else math.inf), 1.0
-        while searched < options.line_search and k >= 2 and not r < residuals[-1]:
+        while not euler and searched < options.line_search and k >= 2 and not r < residuals[-1]:
             searched += 1          # u_k = u_{k-1} − frac·du with frac = 2^-searched
             problem.backtrack(0.5 * frac)
             frac *= 0.5
@@ -196,7 +218,11 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
         if r <= tol_r and bc_ok and inc_ok:
             return NewtonResult(True, k, residuals, increments,
                                 convergence_orders(residuals[1:], floor=options.rate_floor * f_ref), "converged")
-        if k == options.max_iterations:
+        if euler and k == options.corrections:
+            if not bc_ok:
+                return NewtonResult(False, k, residuals, increments, [], "prescribed values not reached")
+            return NewtonResult(True, k, residuals, increments, [], "accepted")
+        if k == n_iter:
             break
         if k == 1:
             r_first = r
@@ -208,7 +234,7 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
             log.warning("macro linear solve failed: %s", exc)
             return NewtonResult(False, k, residuals, increments, [], "linear solve failed")
         increments.append(du)
-    return NewtonResult(False, options.max_iterations, residuals, increments,
+    return NewtonResult(False, n_iter, residuals, increments,
                         convergence_orders(residuals[1:]), "max iterations")
 
 

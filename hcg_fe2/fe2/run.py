@@ -69,7 +69,8 @@ SCHEMA = {
     "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
              "easy_iterations": ANY},
     "newton": {"rtol": ANY, "atol": ANY, "stol": ANY, "max_iterations": ANY, "divergence_factor": ANY,
-               "rate_floor": ANY, "material_backtracks": ANY, "line_search": ANY},
+               "rate_floor": ANY, "material_backtracks": ANY, "line_search": ANY,
+               "scheme": ANY, "corrections": ANY},
     "reinforcement": ANY,  # the table of the discrete runs (docs/reinforcement.md), smeared: docs/fe2.md
     "output": {"fields_every": ANY, "checkpoint_every": ANY, "xdmf": ANY,
                "monitor": [{"surface": ANY, "region": ANY, "name": ANY}],
