@@ -427,6 +427,9 @@ def main(argv=None):
     ap.add_argument("--band-tolerance", type=float, default=1e-6,
                     help="crack_band_post_peak: local tolerance |r| ≤ tol·max(|e|, |ε|) (keep it above the relative "
                          "stress error of approximate RVE states, see --stagnation-tolerance)")
+    ap.add_argument("--no-keep-factorization", action="store_true",
+                    help="[material.rve.solver] keep_factorization = false: no LU kept per RVE (3-6x less memory "
+                         "per active RVE; the finer notched meshes need it on a 24 GB machine)")
     ap.add_argument("--newton-retry", action="store_true",
                     help="[material.rve.solver] newton_retry: retry a failed RVE sub-increment with Newton before "
                          "bisecting it")
@@ -470,7 +473,8 @@ def main(argv=None):
     spec = RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=args.box_length, seed=1,
                    realizations=1, solver={"backend": "superlu", "max_cuts": args.max_cuts,
                                                      "stagnation_tolerance": args.stagnation_tolerance,
-                                                     "newton_retry": args.newton_retry})
+                                                     "newton_retry": args.newton_retry,
+                                                     "keep_factorization": not args.no_keep_factorization})
     RVELibrary(spec).realization(spec.seed)
     out = Path(args.out)
     if comm.rank == 0:
