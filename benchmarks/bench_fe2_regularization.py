@@ -294,7 +294,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
                   f"{rec.wall_time:.1f} s", flush=True)
 
     s = IncrementalSolver(p, NewtonOptions(rtol=args.rtol, max_iterations=15, line_search=args.line_search,
-                                           material_backtracks=args.material_backtracks, scheme=args.scheme),
+                                           material_backtracks=args.material_backtracks, scheme=args.scheme,
+                                           corrections=args.corrections),
                           StepOptions(max_cutbacks=4),
                           on_step=on_step)
     stop = ""
@@ -456,6 +457,8 @@ def main(argv=None):
     ap.add_argument("--scheme", default="newton", choices=("newton", "forward_euler"),
                     help="[newton] scheme: Newton iterations, or one forward-Euler correction per increment "
                          "(use many small increments; the residual each leaves is printed)")
+    ap.add_argument("--corrections", type=int, default=1,
+                    help="[newton] corrections: forward Euler, corrections per increment (fewer once |R| <= rtol |F_int|)")
     ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                     help="no runs: plot the summary.json of these output folders together into --out")
     args = ap.parse_args(argv)

@@ -73,9 +73,10 @@ class NewtonOptions:
             ``corrections`` corrections per increment, the first with the tangent of the
             committed state and the committed state's out-of-balance force in the right-hand
             side (forward Euler with equilibrium correction), the others Newton corrections;
-            the increment is accepted after them (earlier if the tolerances above are met) once
-            every Gauss point reaches its strain, and the residual left is recorded and carried
-            into the next increment (docs/fe2.md, "Forward Euler with equilibrium correction").
+            the increment is accepted after them (earlier once the residual is within
+            rtol/atol; stol is not used) when every Gauss point reaches its strain, and the
+            residual left is recorded and carried into the next increment (docs/fe2.md,
+            "Forward Euler with equilibrium correction").
             max_iterations, line_search and material_backtracks are not used (a material
             failure cuts the increment back).
         corrections: corrections per increment of the ``"forward_euler"`` scheme (≥ 1).
@@ -212,7 +213,7 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
             step_inc = math.sqrt(problem.comm.allreduce(
                 float(np.sum((problem.u.x.array[:n] - u0[:n]) ** 2))))
         bc_ok = norms["bc"] <= 1e-12 * max(problem.norm_u(), 1e-300) or norms["bc"] == 0.0
-        inc_ok = k <= 1 or du <= options.stol * max(step_inc, 1e-300)
+        inc_ok = k <= 1 or euler or du <= options.stol * max(step_inc, 1e-300)
         log.debug("    newton %d: |R| = %.3e (tol %.3e), |u-g|_bc = %.2e, |du| = %s", k, r, tol_r,
                   norms["bc"], "-" if du is None else f"{du:.2e}")
         if r <= tol_r and bc_ok and inc_ok:
