@@ -345,7 +345,8 @@ def plot(results, path, title):
         c = np.array(r["curve"])
         ax.plot(c[:, 0], c[:, 1] / 1e3, LINE_STYLES.get(r["regularization"], "-"),
                 color=colors[r["element_size"]], marker=".",
-                label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}")
+                label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
+                      + (", forward Euler" if r.get("scheme") == "forward_euler" else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
     ax.set_title(f"FE² {title}: mesh refinement; none (dashed), crack_band (solid), post-peak (dotted)",
