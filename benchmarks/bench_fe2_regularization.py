@@ -285,6 +285,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         left[0] = max(left[0], rec.residuals[-1] if rec.residuals else 0.0)
         if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
             partial = {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "curve": rows,
+                       "scheme": args.scheme, "max_residual_left_N": left[0],
                        "stopped": f"interrupted after λ = {rec.load_factor:.6g} (partial record)"}
             tmp = Path(args.out) / f".partial_{regularization}_h{h:g}.json"
             tmp.write_text(json.dumps(partial))
@@ -349,7 +350,7 @@ def plot(results, path, title):
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
-    ax.set_title(f"FE² {title}: mesh refinement; none (dashed), crack_band (solid), post-peak (dotted)",
+    ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)",
                  fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
