@@ -13,6 +13,9 @@ Owns the nonlinear solution strategy of docs/fe2.md, 'Newton with cut-backs', on
   flag is reduced over ranks), a non-finite or diverging residual, a failed linear solve or
   too many iterations end the attempt. Observed convergence orders
   ``log(r_{k+1}/r_k)/log(r_k/r_{k−1})`` are recorded.
+  With ``scheme = "forward_euler"`` the attempt takes a fixed number of corrections (the first
+  with the committed tangent and out-of-balance force) and is accepted after them; the residual
+  left is carried into the next increment.
 * :class:`IncrementalSolver` — load stepping: a failed attempt restores the committed state
   (``problem.restore()``: material ``revert()`` and u back) and retries with the increment
   multiplied by ``cutback_factor``; after easy steps the increment grows back towards the
@@ -122,8 +125,9 @@ class NewtonResult:
         residuals: free-DOF residual norms (N), one per material evaluation.
         increments: |du| of every correction (mm).
         rates: observed convergence orders.
-        reason: "converged", "accepted" (forward Euler: after its corrections), "material failure", "max iterations", "diverged", "non-finite
-            residual" or "linear solve failed".
+        reason: "converged", "accepted" (forward Euler, after its corrections), "material
+            failure", "max iterations", "diverged", "non-finite residual", "linear solve
+            failed" or "prescribed values not reached" (forward Euler).
         failed_points: Gauss points that failed (all ranks), at the last evaluation.
     """
 
