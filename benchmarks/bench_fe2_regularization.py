@@ -54,7 +54,7 @@ docs/fe2.md "Forward Euler with equilibrium correction"), 120 increments of 2.5 
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 120 --delta 0.3 \\
         --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --scheme forward_euler \\
-        --newton-retry --element-sizes H --regularizations crack_band_post_peak --band-width projected \\
+        --newton-retry --no-keep-factorization --element-sizes H --regularizations crack_band_post_peak --band-width projected \\
         --out results/fe_notched_pp_hH
     (the same with --regularizations none --out results/fe_notched_none_hH)
     .venv/bin/python benchmarks/bench_fe2_regularization.py --merge results/fe_notched_pp_h12.5 \\
@@ -282,7 +282,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         f = sign * p.reactions()[loaded][2]
         u = sign * p.surface_displacements()[loaded][2]
         rows.append((u, f))
-        left[0] = max(left[0], rec.residuals[-1] if rec.residuals else 0.0)
+        r_left = rec.residuals[-1] if rec.residuals else 0.0
+        left[0] = max(left[0], r_left)
         if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
             partial = {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "curve": rows,
                        "scheme": args.scheme, "max_residual_left_N": left[0],
@@ -291,7 +292,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             tmp.write_text(json.dumps(partial))
             tmp.replace(Path(args.out) / f"partial_{regularization}_h{h:g}.json")
             print(f"    [{regularization}, h = {h:g}] λ = {rec.load_factor:.4f}: u = {u:.5f} mm, F = {f:.1f} N, "
-                  f"{rec.iterations} Newton, {rec.attempts} attempt(s), |R| = {rec.residuals[-1]:.2e} N, "
+                  f"{rec.iterations} Newton, {rec.attempts} attempt(s), |R| = {r_left:.2e} N, "
                   f"{rec.wall_time:.1f} s", flush=True)
 
     s = IncrementalSolver(p, NewtonOptions(rtol=args.rtol, max_iterations=15, line_search=args.line_search,

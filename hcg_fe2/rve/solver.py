@@ -433,7 +433,6 @@ class PeriodicRVESolver:
                                   modes=el.modes.copy(), factorization=None, elastic=True, k_mf=el.k_mf.copy())
         self._buffers = (FacetState.zeros(nf), FacetState.zeros(nf))
         self._toggles = self._branch = self._hold = None
-        self._first_mode = None
         self._macro_assembled = False        # the last _evaluate assembled the macro blocks
         self._trial: RVEState | None = None
         self._explicit = None
@@ -521,10 +520,9 @@ class PeriodicRVESolver:
                 e_target = self._predict(e_target, e_start, s_start, u, sigma_target)
             out = self._buffers[0] if start is not self._buffers[0] else self._buffers[1]
             q0 = q_start + c.modes @ (e_target - e_start) if c.modes is not None else q_start.copy()
-            self._first_mode = None
             result = self._equilibrate(start, q0, e_target, out, status, sub_ctrl)
             if (not result.ok and opt.newton_retry and opt.method == "auto"
-                    and self._first_mode in ("reuse", "elastic")):
+                    and self._start_mode() in ("reuse", "elastic")):
                 # the iterations that began with the committed (or elastic) matrix ended in a
                 # state from which no correction descends (past the peak, a reuse start can
                 # wander into facet branches the consistent tangent cannot leave): the same
@@ -726,24 +724,25 @@ class PeriodicRVESolver:
                             f"{opt.max_iterations} iterations, relative residual {it.history[-1]:.3e} > "
                             f"tolerance {opt.tolerance:.1e}")
 
-    def _begin(self, start, q0, e0, out, status, ctrl, first_mode=None) -> "_Iteration":
-        """Loop state of a sub-increment: first kind of correction (``first_mode`` forces it)
-        and the predictor's residual."""
+    def _start_mode(self) -> str:
+        """First kind of correction of a sub-increment from the committed state."""
         opt = self.options
-        if first_mode is not None:
-            mode = first_mode
-        elif opt.method == "newton":
-            mode = "newton"
-        elif opt.method == "initial_stiffness" or (self.committed.factorization is None and self.committed.elastic):
-            mode = "elastic"
-        elif self.committed.factorization is None:
+        if opt.method == "newton":
+            return "newton"
+        if opt.method == "initial_stiffness" or (self.committed.factorization is None and self.committed.elastic):
+            return "elastic"
+        if self.committed.factorization is None:
             # a damaged committed state without its factorization (keep_factorization = False, or
             # restored from a checkpoint): elastic iterations contract too slowly once facets
             # soften (they stagnate past the peak), so start with consistent-tangent corrections
-            mode = "newton"
-        else:
-            mode = "reuse"
-        self._first_mode = mode
+            return "newton"
+        return "reuse"
+
+    def _begin(self, start, q0, e0, out, status, ctrl, first_mode=None) -> "_Iteration":
+        """Loop state of a sub-increment: first kind of correction (:meth:`_start_mode`, or
+        ``first_mode``) and the predictor's residual."""
+        opt = self.options
+        mode = self._start_mode() if first_mode is None else first_mode
         self._toggles = np.zeros(self.ops.n_facets, dtype=np.int64)
         self._branch = None
         self._hold = None
