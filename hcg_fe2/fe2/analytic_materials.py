@@ -1,11 +1,13 @@
 # SPDX-License-Identifier: MIT
-"""Gauss-point materials of FE² given by a formula: elasticity and a small damage model.
+"""Gauss-point materials of FE² given by a formula: elasticity and two damage models.
 
 Implementations of the contract of ``hcg_fe2.fe2.material``: :class:`IsotropicElastic`,
 :class:`LDPMHomogenizedElastic` (a constant 6 × 6 tensor, e.g. the condensed elastic tangent of a
-periodic RVE: :func:`hcg_fe2.fe2.rve_material.homogenized_elastic_material`) and
+periodic RVE: :func:`hcg_fe2.fe2.rve_material.homogenized_elastic_material`),
 :class:`DamageHardening` (a small history-dependent test model with a consistent non-symmetric
-tangent, used where an RVE would be too slow for a unit test). Mandel notation
+tangent, used where an RVE would be too slow for a unit test) and :class:`RankineDamage` (a local
+softening continuum with a tabulated uniaxial curve, e.g. an RVE's: the reference against which
+the macro mesh and the crack band are checked without RVE solves). Mandel notation
 (``hcg_fe2.ldpm.mandel``).
 """
 from __future__ import annotations
@@ -14,8 +16,9 @@ import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.fe2.material import GaussPointMaterial
+from hcg_fe2.ldpm.mandel import SQRT2, mandel_to_tensor_rows
 
-__all__ = ["isotropic_tangent", "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening"]
+__all__ = ["isotropic_tangent", "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening", "RankineDamage"]
 
 
 def isotropic_tangent(E: float, nu: float) -> np.ndarray:
@@ -145,3 +148,109 @@ class DamageHardening(GaussPointMaterial):
         k = self._state["kappa"]
         kk = np.maximum(k, self.k0)
         return {"damage": np.where(k > self.k0, 1.0 - (self.k0 / kk) ** self.p, 0.0)}
+
+
+# ----------------------------------------------------------------------------------------------
+# a local softening continuum: Rankine damage with a tabulated uniaxial curve
+# ----------------------------------------------------------------------------------------------
+
+class RankineDamage(GaussPointMaterial):
+    """Isotropic damage driven by the largest principal effective stress, with a given uniaxial curve.
+
+    ``σ = (1 − D(κ)) C ε`` with ``κ = max(κ_n, ε̃)``, ``ε̃ = max(σ̄₁, 0)/E`` (σ̄₁: largest principal
+    value of the effective stress ``σ̄ = C ε``). ``D(κ) = 1 − f(κ)/(E κ)``, where ``f`` is the
+    stress–strain curve in uniaxial tension: piecewise linear through the table
+    ``(curve_strain, curve_stress)`` and, beyond its last point, exponential with the slope of the
+    last segment, so that the material softens to zero stress. In uniaxial stress along any axis
+    ``σ₁₁ = f(ε₁₁)`` exactly (for an isotropic C; docs/fe2.md, "A local continuum reference").
+
+    The table is typically the uniaxial tension curve of a periodic RVE of edge L: the material is
+    then a local continuum with the RVE's tensile curve, which dissipates G_F/L per unit volume,
+    and the crack band (:class:`~hcg_fe2.fe2.regularization.PostPeakCrackBand` with
+    ``box_length = L``) regularizes it as it does the RVE. It has no shear or compressive failure.
+
+    The tangent on loading is ``(1 − D) C − D'(κ) (C ε) ⊗ (Cᵀ N / E)``, N the Mandel vector of
+    n ⊗ n (n: the principal direction of σ̄₁); on unloading the secant ``(1 − D) C``.
+
+    Args:
+        E, nu: isotropic elastic constants (MPa, –).
+        curve_strain, curve_stress: the uniaxial curve from (0, 0) (not repeated): strains
+            increasing, ``f(κ) ≤ E κ``, secant ``f/κ`` not increasing (damage does not heal), the
+            last segment falling with f > 0.
+        n_points, global_index: see :class:`GaussPointMaterial`.
+    """
+
+    name = "rankine_damage"
+
+    def __init__(self, E: float, nu: float, curve_strain, curve_stress, n_points: int, global_index=None):
+        self.C = isotropic_tangent(E, nu)
+        self.E = float(E)
+        k = np.concatenate([[0.0], np.asarray(curve_strain, float).reshape(-1)])
+        f = np.concatenate([[0.0], np.asarray(curve_stress, float).reshape(-1)])
+        if k.size != f.size or k.size < 3 or not (np.all(np.isfinite(k)) and np.all(np.isfinite(f))):
+            raise InputError("rankine_damage: curve_strain and curve_stress must be finite and of one length ≥ 2")
+        if not np.all(np.diff(k) > 0):
+            raise InputError("rankine_damage: curve_strain must increase from 0")
+        secant = f[1:] / k[1:]
+        if np.any(secant > self.E * (1.0 + 1e-12)):
+            j = int(np.argmax(secant > self.E * (1.0 + 1e-12)))
+            raise InputError(f"rankine_damage: curve point {j} lies above the elastic line (f/ε = {secant[j]:.6g} "
+                             f"> E = {self.E:.6g} MPa)")
+        if np.any(np.diff(secant) > 1e-12 * self.E):
+            j = int(np.argmax(np.diff(secant) > 1e-12 * self.E)) + 1
+            raise InputError(f"rankine_damage: the secant f/ε rises at curve point {j} (damage would heal)")
+        slope = (f[-1] - f[-2]) / (k[-1] - k[-2])
+        if not (f[-1] > 0 and slope < 0):
+            raise InputError("rankine_damage: the curve must end on a falling segment with stress > 0")
+        self.curve_strain, self.curve_stress = k, f
+        self.tail_strain = -f[-1] / slope          # f = f_n exp(−(κ − κ_n)/tail_strain) beyond the table
+        super().__init__(n_points, global_index)
+
+    def curve(self, kappa):
+        """``(f(κ), f'(κ))`` of the uniaxial curve (MPa, MPa)."""
+        kap = np.asarray(kappa, float)
+        k, f = self.curve_strain, self.curve_stress
+        j = np.clip(np.searchsorted(k, kap, side="right") - 1, 0, k.size - 2)
+        slope = (f[j + 1] - f[j]) / (k[j + 1] - k[j])
+        val = f[j] + slope * (kap - k[j])
+        tail = kap > k[-1]
+        ft = f[-1] * np.exp(-(kap - k[-1]) / self.tail_strain)
+        return np.where(tail, ft, val), np.where(tail, -ft / self.tail_strain, slope)
+
+    def fracture_energy_density(self) -> float:
+        """∫ f dκ over the whole curve (MPa = N·mm/mm³): the energy a point dissipates per unit volume."""
+        k, f = self.curve_strain, self.curve_stress
+        return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(k)) + f[-1] * self.tail_strain)
+
+    def _damage(self, kappa):
+        kk = np.where(kappa > 0, kappa, 1.0)
+        f, df = self.curve(kappa)
+        D = np.where(kappa > 0, 1.0 - f / (self.E * kk), 0.0)
+        dD = np.where(kappa > 0, (f - df * kk) / (self.E * kk * kk), 0.0)
+        return np.clip(D, 0.0, 1.0), dD
+
+    def _initial_state(self, n):
+        return {"kappa": np.zeros(n)}
+
+    def _evaluate(self, strain, state, points):
+        ce = strain @ self.C.T
+        w, v = np.linalg.eigh(mandel_to_tensor_rows(ce).reshape(-1, 3, 3))
+        s1, n1 = w[:, -1], v[:, :, -1]
+        eeq = np.maximum(s1, 0.0) / self.E
+        loading = eeq > state["kappa"]
+        kappa = np.where(loading, eeq, state["kappa"])
+        D, dD = self._damage(kappa)
+        nn = np.einsum("ia,ib->iab", n1, n1)
+        N = np.stack([nn[:, 0, 0], nn[:, 1, 1], nn[:, 2, 2], SQRT2 * nn[:, 1, 2], SQRT2 * nn[:, 0, 2],
+                      SQRT2 * nn[:, 0, 1]], axis=1)
+        stress = (1.0 - D)[:, None] * ce
+        tangent = (1.0 - D)[:, None, None] * self.C[None] - (dD * loading)[:, None, None] * np.einsum(
+            "ia,ib->iab", ce, N @ self.C / self.E)
+        return stress, tangent, np.ones(strain.shape[0], bool), {"kappa": kappa}
+
+    @property
+    def elastic_tangent(self):
+        return self.C
+
+    def cell_fields(self):
+        return {"damage": self._damage(self._state["kappa"])[0]}
