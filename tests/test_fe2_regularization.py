@@ -15,9 +15,10 @@ import pytest
 from mpi4py import MPI
 
 from hcg_fe2.errors import InputError
-from hcg_fe2.fe2.analytic_materials import isotropic_tangent
+from hcg_fe2.fe2.analytic_materials import RankineDamage, isotropic_tangent
 from hcg_fe2.fe2.material import GaussPointMaterial
-from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_regularization, crack_normals,
+from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_switch, check_regularization,
+                                        crack_normals,
                                         length_scale_factors, max_cell_size, projected_widths)
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.geometry.mix import get_mix
@@ -193,6 +194,13 @@ def test_config_builds_the_post_peak_band_over_the_adaptive_rves():
                                                    "crack_band_width": "projected"}})
     with pytest.raises(InputError, match="material.crack_band_width = 'edge' is unknown; allowed: volume, projected"):
         resolve_config(config={**cfg, "material": {**cfg["material"], "crack_band_width": "edge"}})
+    assert m.switch == mp.switch == "softening"                                  # the default
+    bif = build_material_factory(resolve_config(config={**cfg, "material": {**cfg["material"],
+                                                                         "crack_band_switch": "bifurcation"}}), mm)
+    assert bif(gi.size, gi).switch == "bifurcation"
+    with pytest.raises(InputError, match="material.crack_band_switch = 'bifurcation' needs material.regularization"):
+        resolve_config(config={**cfg, "material": {**cfg["material"], "regularization": "crack_band",
+                                                   "crack_band_switch": "bifurcation"}})
 
 
 # ----------------------------------------------------------------------------------------------
@@ -425,3 +433,69 @@ def test_rve_material_reuses_a_pending_trial_only(spec):
     assert np.array_equal(third.stress, first.stress)
     m.advance()
     assert np.array_equal(m.solver(1).committed.stress, first.stress[1])
+
+
+# ----------------------------------------------------------------------------------------------
+# crack_band_switch = "bifurcation"
+# ----------------------------------------------------------------------------------------------
+
+#: a hardening-softening tension curve (peak 3.6 MPa at 2.6e-4) for RankineDamage(36 GPa, 0.18)
+RD_STRAIN = np.array([7.3e-5, 1.6e-4, 2.6e-4, 4.0e-4, 7.0e-4, 1.0e-3])
+RD_STRESS = np.array([2.6, 3.4, 3.6, 3.1, 2.1, 1.4])
+
+
+def _band_history(switch, path):
+    """(stresses, κ per increment, index of the switching increment or None) along ``path``."""
+    m = PostPeakCrackBand(RankineDamage(36000.0, 0.18, RD_STRAIN, RD_STRESS, 1), [4.0], tolerance=1e-12,
+                          switch=switch)
+    sig, kap, at = [], [], None
+    for j, e in enumerate(path):
+        sig.append(np.array(m.update(e[None]).stress[0]))
+        m.advance()
+        kap.append(m.concrete.state()["kappa"][0])
+        if at is None and m.state()["band"][0]:
+            at = j
+    return np.array(sig), np.array(kap), at
+
+
+def test_bifurcation_switch_catches_softening_under_a_rotating_stress():
+    """Uniaxial tension into the hardening branch (κ = 2e-4), then shear at fixed normal strains:
+    the principal stress passes its peak (κ > 2.6e-4) while Δσ:Δε stays positive, so the
+    softening criterion never switches and the cell softens unregularized; the loss of
+    ellipticity switches it in the first increment past the peak."""
+    nu = 0.18
+    path = [a * np.array([1.0, -nu, -nu, 0, 0, 0]) for a in np.linspace(0.0, 2e-4, 41)[1:]]
+    path += [path[-1] + np.array([0, 0, 0, 0, 0, g]) for g in np.linspace(0.0, 4e-4, 81)[1:]]
+    s_soft, k_soft, at_soft = _band_history("softening", path)
+    s_bif, k_bif, at_bif = _band_history("bifurcation", path)
+    peak = RD_STRAIN[int(np.argmax(RD_STRESS))]
+    assert at_soft is None and k_soft[-1] > 1.3 * peak          # softened far past the peak, never switched
+    first_past = int(np.argmax(k_bif > peak))
+    assert at_bif == first_past and k_bif[at_bif - 1] <= peak
+    assert np.array_equal(s_bif[:at_bif + 1], s_soft[:at_bif + 1])   # identical up to and with the switch
+    assert np.abs(s_bif[-1] - s_soft[-1]).max() > 0.1 * np.abs(s_soft[-1]).max()   # the band acts after it
+
+
+def test_bifurcation_switch_keeps_the_uniaxial_pre_peak():
+    """In uniaxial tension the tangent loses ellipticity at the peak: the bifurcation criterion
+    switches in the increment that reaches it (its tangent is the falling branch's), the softening
+    criterion one increment later (the first with Δσ:Δε < 0); the responses are the same up to
+    the peak, and after it the bifurcation variant scales that next increment too."""
+    path = [a * np.array([1.0, -0.18, -0.18, 0, 0, 0]) for a in np.linspace(0.0, 1e-3, 201)[1:]]
+    s_soft, _, at_soft = _band_history("softening", path)
+    s_bif, k_bif, at_bif = _band_history("bifurcation", path)
+    peak = RD_STRAIN[int(np.argmax(RD_STRESS))]
+    assert at_soft is not None and at_bif == at_soft - 1
+    assert k_bif[at_bif] == pytest.approx(peak, rel=1e-12) and s_bif[at_bif, 0] == pytest.approx(3.6, rel=1e-12)
+    assert np.array_equal(s_bif[:at_soft], s_soft[:at_soft])
+    assert s_bif[at_soft, 0] > s_soft[at_soft, 0]            # the first softening increment scaled: more ductile
+
+
+def test_band_switch_values_are_checked():
+    assert check_band_switch("bifurcation", "crack_band_post_peak") == "bifurcation"
+    with pytest.raises(InputError, match="material.crack_band_switch = 'rice' is unknown; allowed: softening, "
+                                         "bifurcation"):
+        check_band_switch("rice", "crack_band_post_peak")
+    with pytest.raises(InputError, match="material.crack_band_switch = 'bifurcation' needs material.regularization "
+                                         "= 'crack_band_post_peak' \\(got 'crack_band'\\)"):
+        check_band_switch("bifurcation", "crack_band")

@@ -34,21 +34,25 @@ import logging
 import numpy as np
 
 from hcg_fe2.errors import InputError
+from hcg_fe2.fe2.localization import acoustic_ratio
 from hcg_fe2.fe2.material import GaussPointMaterial, MaterialWrapper
 from hcg_fe2.ldpm.mandel import mandel_to_tensor_rows
 from hcg_fe2.ldpm.material import TENSILE_LENGTH_GUARD
 
 log = logging.getLogger(__name__)
 
-__all__ = ["REGULARIZATIONS", "BAND_WIDTHS", "cell_sizes", "projected_widths", "crack_normals",
+__all__ = ["REGULARIZATIONS", "BAND_WIDTHS", "BAND_SWITCHES", "cell_sizes", "projected_widths", "crack_normals",
            "length_scale_factors", "max_cell_size", "check_scaled_length", "check_regularization",
-           "check_band_width", "PostPeakCrackBand"]
+           "check_band_width", "check_band_switch", "PostPeakCrackBand"]
 
 #: Values of ``[material] regularization``.
 REGULARIZATIONS = ("none", "crack_band", "crack_band_post_peak")
 #: Values of ``[material] crack_band_width``: h from the cell volume, or the cell's extent along
 #: the crack normal (only with ``"crack_band_post_peak"``, where the normal is known at the switch).
 BAND_WIDTHS = ("volume", "projected")
+#: Values of ``[material] crack_band_switch`` (``"crack_band_post_peak"``): a cell switches at its
+#: first softening increment (Δσ:Δε < 0), or also once its tangent loses ellipticity (Rice 1976).
+BAND_SWITCHES = ("softening", "bifurcation")
 
 
 def check_regularization(value) -> str:
@@ -81,6 +85,16 @@ def check_band_width(value, regularization: str) -> str:
         raise InputError(f"material.crack_band_width = 'projected' needs material.regularization = "
                          f"'crack_band_post_peak' (got {regularization!r}): the crack normal is known only at "
                          f"the switch")
+    return str(value)
+
+
+def check_band_switch(value, regularization: str) -> str:
+    """The ``[material] crack_band_switch`` value, checked against the regularization (InputError)."""
+    if value not in BAND_SWITCHES:
+        raise InputError(f"material.crack_band_switch = {value!r} is unknown; allowed: {', '.join(BAND_SWITCHES)}")
+    if value != "softening" and regularization != "crack_band_post_peak":
+        raise InputError(f"material.crack_band_switch = {value!r} needs material.regularization = "
+                         f"'crack_band_post_peak' (got {regularization!r})")
     return str(value)
 
 
@@ -169,6 +183,13 @@ class PostPeakCrackBand(MaterialWrapper):
     e); the consistent macro tangent is ``D J⁻¹ / s``. Elastic unloading (D = C) keeps the
     stiffness C; a point whose RVE never softens is untouched.
 
+    With ``switch = "bifurcation"`` a point also switches in the first increment whose inner
+    tangent D has lost ellipticity, ``min_n det(n·D·n) / det(n·C·n) ≤ 0`` over 400 normals n
+    (:func:`~hcg_fe2.fe2.localization.acoustic_ratio`; Rice 1976): the onset of localization,
+    which under a rotating stress can come before, or without, a softening increment
+    (e.g. damage growing under added shear while Δσ:Δε stays positive). Points with the elastic
+    tangent are not tested.
+
     Every local Newton iteration is one trial evaluation of the inner material on the
     evaluated points; an :class:`~hcg_fe2.fe2.rve_material.RVEMaterial` does not re-solve a
     point whose strain is that of its pending trial.
@@ -190,6 +211,7 @@ class PostPeakCrackBand(MaterialWrapper):
             macro iterate is then treated as a material failure).
         max_halvings: halvings of a local correction that raised the point's residual (the RVE
             response is piecewise smooth: facets switch between loading and unloading).
+        switch: ``"softening"`` (Δσ:Δε < 0) or ``"bifurcation"`` (that, or loss of ellipticity).
 
     State (committed, named): ``band`` (bool, switched), ``band_factor`` s (fixed, or set at the
     switch), ``band_strain`` ε_p, ``band_rve_strain`` e_p, ``band_stress`` σ_p, ``rve_strain`` e and
@@ -198,7 +220,8 @@ class PostPeakCrackBand(MaterialWrapper):
     """
 
     def __init__(self, concrete: GaussPointMaterial, factors=None, tolerance: float = 1e-6, max_iterations: int = 20,
-                 max_halvings: int = 4, *, cell_vertices=None, box_length: float | None = None):
+                 max_halvings: int = 4, *, cell_vertices=None, box_length: float | None = None,
+                 switch: str = "softening"):
         C = concrete.elastic_tangent
         if C is None:
             raise InputError("regularization 'crack_band_post_peak' needs a material with an elastic tangent")
@@ -217,6 +240,8 @@ class PostPeakCrackBand(MaterialWrapper):
             self.factors, self.cell_vertices, self.box_length = np.ones(n), x.copy(), float(box_length)
         self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
         self.max_halvings = int(max_halvings)
+        self.switch = check_band_switch(switch, "crack_band_post_peak")
+        self._C = np.asarray(C, float)
         self.name = f"crack_band_post_peak_{concrete.name}"
         self._C_inv = np.linalg.inv(np.asarray(C, float))
         self.local_iterations = 0
@@ -298,6 +323,8 @@ class PostPeakCrackBand(MaterialWrapper):
         # switch: the first committed increment with negative second-order work fixes the reference
         work2 = np.einsum("ni,ni->n", stress - state["Stress"], strain - state["Strain"])
         new = ~band & (work2 < 0.0)
+        if self.switch == "bifurcation" and ok.all():
+            new |= self._lost_ellipticity(D, ~band & ~new, points)
         factor = state["band_factor"]
         if self.cell_vertices is not None and new.any():
             # s = L / h_n, h_n: the cell's width along the crack normal of the switching increment
@@ -312,6 +339,18 @@ class PostPeakCrackBand(MaterialWrapper):
                  "band_stress": np.where(new[:, None], stress, state["band_stress"]),
                  "rve_strain": e, "rve_tangent": D}
         return stress, tangent, ok, trial
+
+    def _lost_ellipticity(self, D, candidates, points) -> np.ndarray:
+        """(k,) bool: candidate points whose tangent D is not the elastic one and has lost ellipticity."""
+        C = self._C if self._C.ndim == 2 else self._C[points]
+        Cb = np.broadcast_to(C, D.shape)
+        inelastic = candidates & (np.abs(D - Cb).reshape(D.shape[0], -1).max(axis=1) > 1e-9 * np.abs(Cb).max())
+        out = np.zeros(D.shape[0], bool)
+        idx = np.flatnonzero(inelastic)
+        if idx.size:
+            ratio, _ = acoustic_ratio(D[idx], Cb[idx])
+            out[idx[ratio <= 0.0]] = True
+        return out
 
     # ------------------------------------------------------------------ output
     def cell_fields(self) -> dict:
