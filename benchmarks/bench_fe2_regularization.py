@@ -75,6 +75,28 @@ regularization on the two cores, then one plot::
         results/reg_tension_cb results/reg_tension_pp_h50 results/reg_tension_pp_h25 \
         results/reg_tension_pp_h12.5 --out results/reg_tension
 
+The continuum reference of docs/fe2.md ("A local continuum reference"): ``--concrete
+rankine_damage`` replaces the RVEs by :class:`~hcg_fe2.fe2.analytic_materials.RankineDamage`
+with the uniaxial tension curve of the same RVE (computed first, 9 s; ``--rankine-prepeak
+linear`` keeps only its falling branch), so the macro mesh and the crack band can be studied in
+minutes; ``--band-switch bifurcation`` switches cells at the loss of ellipticity too; ``--aligned``
+meshes the ligament as a column of cells. Each run prints the crack area of its switched cells
+(Σ V s/L near mid-span: the ligament area if the band is one cell wide) and, for the continuum,
+the cells that softened without switching::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --concrete rankine_damage \
+        --rankine-prepeak P --steps 120 --delta 0.3 --band-tolerance 1e-8 --scheme newton \
+        --element-sizes 12.5 6.25 3.125 1.5625 --regularizations crack_band_post_peak --band-width projected \
+        --band-switch S --out results/rk_P_S
+    (P = rve, linear; S = bifurcation, softening)
+
+and FE² with the bifurcation switch, forward Euler to u = 0.15 mm, one process per mesh::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 60 --delta 0.15 \
+        --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --scheme forward_euler \
+        --newton-retry --no-keep-factorization --element-sizes H --regularizations crack_band_post_peak \
+        --band-width projected --band-switch bifurcation --out results/bif_notched_pp_hH
+
 Macro Newton: ``--rtol`` (default 1e-4 of |F_int|) and ``--line-search`` (default 3 halvings),
 because past the peak the piecewise-smooth RVE response makes full Newton corrections cycle
 (docs/fe2.md, "Newton with cut-backs").
@@ -94,10 +116,12 @@ from mpi4py import MPI
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions
 from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
-from hcg_fe2.fe2.regularization import BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
+from hcg_fe2.fe2.regularization import BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial
+from hcg_fe2.fe2.analytic_materials import RankineDamage
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
+from hcg_fe2.cg.calibration import History, rve_response
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.geometry.shapes import Prism
 from hcg_fe2.ldpm.material import get_material
@@ -147,6 +171,9 @@ class NotchedSlab(StripBeam):
     #: the mesh has the element size h within ``zone``/2 of mid-span, ``outer_size`` (if larger) elsewhere
     zone: float = 60.0
     outer_size: float = 12.5
+    #: > 0: the ligament (from the notch roof to the top) is a column of cells this wide whose
+    #: sides are mesh faces (the crack path of the beam, aligned with the mesh); 0: no column
+    column: float = 0.0
 
     def mesh_size(self, x, y, z, h):
         d = abs(x - 0.5 * self.lx) - 0.5 * self.zone
@@ -166,11 +193,18 @@ class NotchedSlab(StripBeam):
         pts = [occ.addPoint(x, 0.0, z) for x, z in outline]
         lines = [occ.addLine(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts))]
         face = occ.addPlaneSurface([occ.addCurveLoop(lines)])
-        out = occ.extrude([(2, face)], 0.0, self.ly, 0.0, numElements=[1])
+        faces = [(2, face)]
+        if self.column > 0.0:        # cut the face along the sides and the base of the column
+            c = 0.5 * self.column
+            q = [occ.addPoint(x, 0.0, z) for x, z in ((xm - c, a), (xm + c, a), (xm + c, self.lz), (xm - c, self.lz))]
+            cuts = [occ.addLine(q[0], q[3]), occ.addLine(q[1], q[2]), occ.addLine(q[0], q[1])]
+            out, _ = occ.fragment([(2, face)], [(1, t) for t in cuts])
+            faces = [(d, t) for d, t in out if d == 2]
+        out = occ.extrude(faces, 0.0, self.ly, 0.0, numElements=[1])
         vols = [t for d, t in out if d == 3]
-        if len(vols) != 1:
-            raise RuntimeError(f"extruding the slab gave {len(vols)} volumes")
-        return vols[0]
+        if len(vols) != len(faces):
+            raise RuntimeError(f"extruding the slab gave {len(vols)} volumes from {len(faces)} faces")
+        return vols if self.column > 0.0 else vols[0]
 
 
 def tag_strips(mm, beam):
@@ -242,7 +276,8 @@ def setup_case(args, h, comm):
     if args.case in ("bending", "notched"):
         beam = (StripBeam(*args.size, span=args.span, strip=args.strip) if args.case == "bending" else
                 NotchedSlab(*args.size, span=args.span, strip=args.strip, notch_depth=args.notch_depth,
-                            notch_width=args.notch_width, zone=args.zone, outer_size=args.outer_size))
+                            notch_width=args.notch_width, zone=args.zone, outer_size=args.outer_size,
+                            column=h if args.aligned else 0.0))
         mm = tag_strips(build_macro_mesh(beam, h, comm), beam)
         bcs = [Dirichlet("support_left", c) for c in range(3)] + [
             Dirichlet("support_right", 1), Dirichlet("support_right", 2), Dirichlet("load", 2, 0.0, -args.delta)]
@@ -263,6 +298,12 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     WeakenedRVEMaterial.dump_path = args.dump_failure
 
     def factory(n, gi):
+        if args.concrete == "rankine_damage":      # the local continuum with the RVE's tensile curve
+            m = RankineDamage(*args.rankine, n, gi)
+            if not post_peak:
+                return m
+            return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
+                                     box_length=spec.box_length, switch=args.band_switch)
         inner = WeakenedRVEMaterial(lib, n, gi, None if post_peak else factors, weak, 1.0 - args.weakening)
         ind = lib.indicator(inner.global_index)
         m = AdaptiveMaterial(inner, ind, threshold, elastic_tangent=inner.elastic_tangent)
@@ -270,8 +311,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             return m
         if args.band_width == "projected":
             return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
-                                     box_length=spec.box_length)
-        return PostPeakCrackBand(m, factors, tolerance=args.band_tolerance)
+                                     box_length=spec.box_length, switch=args.band_switch)
+        return PostPeakCrackBand(m, factors, tolerance=args.band_tolerance, switch=args.band_switch)
 
     t0 = time.perf_counter()
     p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded])
@@ -285,7 +326,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         r_left = rec.residuals[-1] if rec.residuals else 0.0
         left[0] = max(left[0], r_left)
         if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
-            partial = {"element_size": h, "regularization": regularization, "cells": mm.n_cells, "curve": rows,
+            partial = {"element_size": h, "regularization": regularization, "concrete": args.concrete,
+                       "cells": mm.n_cells, "curve": rows,
                        "scheme": args.scheme, "max_residual_left_N": left[0],
                        "stopped": f"interrupted after λ = {rec.load_factor:.6g} (partial record)"}
             tmp = Path(args.out) / f".partial_{regularization}_h{h:g}.json"
@@ -308,7 +350,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     fields = p.material.cell_fields()
     vol = np.abs(np.linalg.det(owned_cell_vertices(mm)[:, 1:] - owned_cell_vertices(mm)[:, :1])) / 6.0
     diss = comm.allreduce(float(np.sum(fields.get("rve_dissipation_density_MPa", np.zeros(vol.size)) * vol)))
-    active = comm.allreduce(int(np.sum(fields.get("active", np.ones(vol.size)))))
+    active = comm.allreduce(int(np.sum(fields.get("active", np.zeros(vol.size)))))
     switched = comm.allreduce(int(np.sum(fields.get("crack_band", np.zeros(vol.size)))))
     hmin = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).min()) if vol.size else np.inf, op=MPI.MIN)
     hmax = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).max()) if vol.size else 0.0, op=MPI.MAX)
@@ -317,14 +359,58 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     if comm.rank == 0:
         (Path(args.out) / f"partial_{regularization}_h{h:g}.json").unlink(missing_ok=True)
     band = fields.get("crack_band_factor", np.zeros(vol.size))
-    band = band[band > 0]
+    # the crack band assumption: switched cells of volume V and factor s = L/h_n carry the crack
+    # area Σ V/h_n = Σ V s/L (one row of cells across a ligament of area A gives A); and their
+    # spread along the beam (x extent of their centroids)
+    # (beams: within 30 mm of mid-span; the others sit at the support and load strips)
+    on = band > 0
+    xc = owned_cell_vertices(mm)[:, :, 0].mean(axis=1)
+    mid = on if args.case == "tension" else on & (np.abs(xc - 0.5 * args.size[0]) <= 30.0)
+    crack_area = comm.allreduce(float(np.sum(vol[mid] * band[mid]) / spec.box_length))
+    elsewhere = comm.allreduce(int(np.sum(on & ~mid)))
+    x_lo = comm.allreduce(float(xc[mid].min()) if mid.any() else np.inf, op=MPI.MIN)
+    x_hi = comm.allreduce(float(xc[mid].max()) if mid.any() else -np.inf, op=MPI.MAX)
+    band = band[on]
+    # the Rankine continuum: cells past the peak of their curve (damage beyond its peak value)
+    # that never switched, i.e. that soften without the band
+    unswitched = 0
+    if args.concrete == "rankine_damage" and "damage" in fields:
+        E, k, f = args.rankine[0], np.array(args.rankine[2]), np.array(args.rankine[3])
+        d_peak = 1.0 - f.max() / (E * k[int(np.argmax(f))])
+        unswitched = comm.allreduce(int(np.sum((fields["damage"] > d_peak + 1e-9) & ~on)))
     s_range = [comm.allreduce(float(band.min()) if band.size else np.inf, op=MPI.MIN),
                comm.allreduce(float(band.max()) if band.size else 0.0, op=MPI.MAX)]
-    return {"element_size": h, "regularization": regularization, "band_width": args.band_width if post_peak else "",
+    return {"element_size": h, "regularization": regularization, "concrete": args.concrete,
+            "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
-            "scheme": args.scheme, "max_residual_left_N": left[0],
+            "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
+            "band_x_extent_mm": x_hi - x_lo if switched > elsewhere else 0.0, "switched_elsewhere": elsewhere,
+            "softened_unswitched": unswitched,
             **curve_figures(np.array(rows)), "rve_dissipation_Nmm": diss, "wall_s": wall}
+
+
+def rankine_parameters(spec, max_strain=1.2e-3, increments=240, linear_prepeak=False):
+    """(E, ν, strains, stresses) of :class:`RankineDamage` from the RVE of ``spec``: its uniaxial
+    tension curve along x (other stresses zero), E the initial slope of that curve, ν = −S₁₂/S₁₁
+    of the condensed elastic tangent (mean over the three axis pairs). ``linear_prepeak``: the
+    curve rises linearly to its peak stress f_t at f_t/E, and its falling branch follows, shifted
+    to start there (the RVE's falling branch at the same stresses, without the pre-peak inelastic strain)."""
+    real = RVELibrary(spec).realization(spec.seed)
+    r = rve_response(spec.mix, spec.material, spec.box_length, spec.seed,
+                     History("uniaxial_tension", max_strain, increments, stop_after_peak=None),
+                     spec.solver, operators=real.ops)
+    if not r.completed:
+        raise SystemExit(f"rankine_damage: the RVE tension path stopped: {r.reason}")
+    S = np.linalg.inv(real.elastic.tangent)
+    nu = -float(np.mean([S[0, 1] / S[0, 0], S[0, 2] / S[0, 0], S[1, 2] / S[1, 1]]))
+    k, f = r.strain[:, 0], r.stress[:, 0]
+    E = float(f[0] / k[0])
+    if linear_prepeak:
+        j = int(np.argmax(f))
+        k = np.concatenate([[f[j] / E], k[j + 1:] - (k[j] - f[j] / E)])
+        f = np.concatenate([[f[j]], f[j + 1:]])
+    return E, nu, k.tolist(), f.tolist()
 
 
 def curve_figures(c):
@@ -343,16 +429,19 @@ def plot(results, path, title):
     fig, ax = plt.subplots(figsize=(7, 4.5))
     sizes = sorted({r["element_size"] for r in results}, reverse=True)
     colors = dict(zip(sizes, plt.cm.viridis(np.linspace(0.0, 0.8, len(sizes)))))
+    continuum = any(_concrete(r) == "rankine_damage" for r in results)
     for r in results:
         c = np.array(r["curve"])
-        ax.plot(c[:, 0], c[:, 1] / 1e3, LINE_STYLES.get(r["regularization"], "-"),
-                color=colors[r["element_size"]], marker=".",
+        rk = _concrete(r) == "rankine_damage"
+        ax.plot(c[:, 0], c[:, 1] / 1e3, "-." if rk else LINE_STYLES.get(r["regularization"], "-"),
+                color=colors[r["element_size"]], marker=None if rk else ".", lw=1.0 if rk else 1.5,
                 label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
-                      + (", forward Euler" if r.get("scheme") == "forward_euler" else ""))
+                      + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
+                      + (", Rankine continuum" if _concrete(r) == "rankine_damage" else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
-    ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)",
-                 fontsize=10)
+    ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)"
+                 + (", Rankine continuum (dash-dot)" if continuum else ""), fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -389,16 +478,21 @@ def merge(args):
               + (f"; stopped: {r['stopped']}" if r["stopped"] else ""))
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
-    for reg in sorted({r["regularization"] for r in results}):
-        rs = [r for r in results if r["regularization"] == reg]
+    for mat, reg in sorted({(_concrete(r), r["regularization"]) for r in results}):
+        rs = [r for r in results if r["regularization"] == reg and _concrete(r) == mat]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
         works = [work_until(np.array(r["curve"]), u_common) for r in rs]
-        print(f"{reg}: peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
+        print(f"{reg}" + (f" ({mat})" if mat != "rve" else "") + ": peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
               f"{100 * (max(peaks) / min(peaks) - 1):.1f} %); ∫F du to u = {u_common:.4f} mm: "
               + " / ".join(f"{x:.2f}" for x in works) + f" N·mm (spread {100 * (max(works) / min(works) - 1):.1f} %)"
               + " for h = " + " / ".join(f"{r['element_size']:g}" for r in rs) + " mm")
     print(f"wrote {out / 'curves.png'}")
+
+
+def _concrete(r) -> str:
+    """The cells' material of a run record (records written before ``--concrete`` are RVE runs)."""
+    return r.get("concrete", "rve")
 
 
 def work_until(curve, u_end):
@@ -422,6 +516,9 @@ def main(argv=None):
     ap.add_argument("--band-width", choices=BAND_WIDTHS, default="volume",
                     help="crack_band_post_peak runs: [material] crack_band_width (projected: the cell's width along "
                          "the crack normal); the other regularizations ignore it")
+    ap.add_argument("--band-switch", choices=BAND_SWITCHES, default="softening",
+                    help="crack_band_post_peak runs: [material] crack_band_switch (bifurcation: also switch a cell "
+                         "once its tangent loses ellipticity)")
     ap.add_argument("--max-cuts", type=int, default=6,
                     help="[material.rve.solver] max_cuts: bisections of an RVE increment (the strain concentration at "
                          "the notch corners drives its RVEs far past their peak in one increment)")
@@ -444,6 +541,9 @@ def main(argv=None):
     ap.add_argument("--zone", type=float, default=60.0, help="notched: width of the mid-span zone meshed at h, mm")
     ap.add_argument("--outer-size", type=float, default=12.5,
                     help="notched: element size outside the zone, mm (if larger than h)")
+    ap.add_argument("--aligned", action="store_true",
+                    help="notched: mesh the ligament as a column of cells h wide whose sides are mesh faces (the "
+                         "crack band runs along the mesh instead of zigzagging through it)")
     ap.add_argument("--weakening", type=float, default=0.02, help="tension: relative strength loss of the centre cell")
     ap.add_argument("--span", type=float, default=None, help="support distance, mm (bending 250, notched 400)")
     ap.add_argument("--strip", type=float, default=10.0, help="width of the support/load strips, mm")
@@ -462,6 +562,13 @@ def main(argv=None):
                          "(use many small increments; the residual each leaves is printed)")
     ap.add_argument("--corrections", type=int, default=1,
                     help="[newton] corrections: forward Euler, corrections per increment (fewer once |R| <= rtol |F_int|)")
+    ap.add_argument("--concrete", choices=("rve", "rankine_damage"), default="rve",
+                    help="the material of the cells: an RVE per cell, or the local Rankine damage continuum whose "
+                         "uniaxial curve is the RVE's tension curve along x (no RVE solves; notched and bending "
+                         "cases; regularizations none and crack_band_post_peak)")
+    ap.add_argument("--rankine-prepeak", choices=("rve", "linear"), default="rve",
+                    help="rankine_damage: the RVE's curve as it is, or linear up to its peak stress (the post-peak "
+                         "branch moved to start there, i.e. no inelastic strain before the peak)")
     ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                     help="no runs: plot the summary.json of these output folders together into --out")
     args = ap.parse_args(argv)
@@ -482,6 +589,15 @@ def main(argv=None):
                                                      "newton_retry": args.newton_retry,
                                                      "keep_factorization": not args.no_keep_factorization})
     RVELibrary(spec).realization(spec.seed)
+    if args.concrete == "rankine_damage":
+        if args.case == "tension" or "crack_band" in args.regularizations:
+            ap.error("--concrete rankine_damage: only --case notched/bending with --regularizations none "
+                     "and/or crack_band_post_peak")
+        args.rankine = rankine_parameters(spec, linear_prepeak=args.rankine_prepeak == "linear")
+        if comm.rank == 0:
+            E, nu, k, f = args.rankine[0], args.rankine[1], np.array(args.rankine[2]), np.array(args.rankine[3])
+            print(f"rankine_damage: E = {E:.0f} MPa, nu = {nu:.3f}, RVE tension curve to ε = {k[-1]:.2e}: peak "
+                  f"{f.max():.3f} MPa at ε = {k[int(np.argmax(f))]:.2e}, σ = {f[-1]:.3f} MPa at the end", flush=True)
     out = Path(args.out)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -493,7 +609,9 @@ def main(argv=None):
             if comm.rank == 0:
                 print(f"h = {h:g} mm ({r['cells']} cells, cell sizes {r['cell_size_range_mm'][0]:.1f}–"
                       f"{r['cell_size_range_mm'][1]:.1f} mm), {reg}: {r['active_rves']} active RVEs, "
-                      f"{r['switched_cells']} switched cells, "
+                      f"{r['switched_cells']} switched cells ({r['switched_elsewhere']} beyond 30 mm of mid-span; "
+                      f"within it crack area Σ V s/L = {r['band_crack_area_mm2']:.0f} mm², x extent of the centroids "
+                      f"{r['band_x_extent_mm']:.1f} mm; {r['softened_unswitched']} softened without switching), "
                       f"{r['increments']} increments to δ = {r['last_deflection_mm']:.4f} mm (F = {r['last_load_N']:.0f} N); "
                       f"peak {r['peak_N']:.0f} N at δ = {r['deflection_at_peak_mm']:.4f} mm; "
                       f"∫F dδ = {r['external_work_Nmm']:.2f} N·mm, RVE dissipation {r['rve_dissipation_Nmm']:.2f} N·mm; "

@@ -207,7 +207,8 @@ def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
     """Mesh a shape with P1 tetrahedra (gmsh on rank 0) and distribute it (collective).
 
     Args:
-        shape: a shape of ``hcg_fe2.geometry.shapes`` (``add_to_occ``, ``bounds``); a shape with
+        shape: a shape of ``hcg_fe2.geometry.shapes`` (``add_to_occ`` returning a volume tag or a list
+            of them, ``bounds``); a shape with
             ``mesh_size(x, y, z, h)`` and ``max_mesh_size(h)`` grades the mesh (sizes from h
             where the shape says, e.g. fine only where a crack will run).
         element_size: target edge length, mm (> 0, ≤ the largest dimension).
@@ -234,10 +235,10 @@ def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
         with _gmsh_session("hcg_fe2_macro") as gmsh:
             err, surfaces = None, {}
             try:
-                vol = shape.add_to_occ(gmsh.model.occ)
+                vol = shape.add_to_occ(gmsh.model.occ)        # one volume tag, or a list of them
                 gmsh.model.occ.synchronize()
                 groups = _classify_surfaces(gmsh, shape)
-                gmsh.model.addPhysicalGroup(3, [int(vol)], 1)
+                gmsh.model.addPhysicalGroup(3, [int(v) for v in np.atleast_1d(vol)], 1)
                 for tag, (name, ents) in sorted(groups.items()):
                     gmsh.model.addPhysicalGroup(2, ents, tag)
                     gmsh.model.setPhysicalName(2, tag, name)
