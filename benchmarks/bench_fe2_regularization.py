@@ -327,6 +327,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         left[0] = max(left[0], r_left)
         if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
             partial = {"element_size": h, "regularization": regularization, "concrete": args.concrete,
+                       "band_switch": args.band_switch if post_peak else "",
+                       "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
                        "cells": mm.n_cells, "curve": rows,
                        "scheme": args.scheme, "max_residual_left_N": left[0],
                        "stopped": f"interrupted after λ = {rec.load_factor:.6g} (partial record)"}
@@ -381,6 +383,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     s_range = [comm.allreduce(float(band.min()) if band.size else np.inf, op=MPI.MIN),
                comm.allreduce(float(band.max()) if band.size else 0.0, op=MPI.MAX)]
     return {"element_size": h, "regularization": regularization, "concrete": args.concrete,
+            "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
@@ -437,7 +440,9 @@ def plot(results, path, title):
                 color=colors[r["element_size"]], marker=None if rk else ".", lw=1.0 if rk else 1.5,
                 label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
-                      + (", Rankine continuum" if _concrete(r) == "rankine_damage" else ""))
+                      + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
+                      + (", Rankine continuum" if rk else "")
+                      + (", linear pre-peak" if rk and r.get("rankine_prepeak") == "linear" else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
     ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)"
@@ -478,12 +483,14 @@ def merge(args):
               + (f"; stopped: {r['stopped']}" if r["stopped"] else ""))
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
-    for mat, reg in sorted({(_concrete(r), r["regularization"]) for r in results}):
-        rs = [r for r in results if r["regularization"] == reg and _concrete(r) == mat]
+    for key in sorted({_variant(r) for r in results}):
+        mat, reg, switch, pre = key
+        rs = [r for r in results if _variant(r) == key]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
         works = [work_until(np.array(r["curve"]), u_common) for r in rs]
-        print(f"{reg}" + (f" ({mat})" if mat != "rve" else "") + ": peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
+        print(f"{reg}" + (f", {switch} switch" if switch else "") + (f" ({mat}{', ' + pre if pre else ''})"
+                                                                    if mat != "rve" else "") + ": peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
               f"{100 * (max(peaks) / min(peaks) - 1):.1f} %); ∫F du to u = {u_common:.4f} mm: "
               + " / ".join(f"{x:.2f}" for x in works) + f" N·mm (spread {100 * (max(works) / min(works) - 1):.1f} %)"
               + " for h = " + " / ".join(f"{r['element_size']:g}" for r in rs) + " mm")
@@ -493,6 +500,12 @@ def merge(args):
 def _concrete(r) -> str:
     """The cells' material of a run record (records written before ``--concrete`` are RVE runs)."""
     return r.get("concrete", "rve")
+
+
+def _variant(r) -> tuple:
+    """(concrete, regularization, band switch, Rankine pre-peak) of a run record: the runs whose
+    mesh spread is compared."""
+    return _concrete(r), r["regularization"], r.get("band_switch") or "", r.get("rankine_prepeak") or ""
 
 
 def work_until(curve, u_end):
