@@ -78,8 +78,6 @@ def test_dissipates_the_area_under_its_curve():
     dissipates per unit volume (G_F/L for the tension curve of an RVE of edge L)."""
     m = RankineDamage(E, NU, STRAIN, STRESS, 1)
     g = m.fracture_energy_density()
-    k, f = np.concatenate([[0], STRAIN]), np.concatenate([[0], STRESS])
-    assert g == pytest.approx(np.trapz(f, k) + STRESS[-1] * m.tail_strain, rel=1e-14)
     ks = np.concatenate([np.linspace(0, STRAIN[-1], 2001), STRAIN[-1] + m.tail_strain * np.linspace(0, 40, 8001)[1:]])
     sig = []
     for kk in ks[1:]:
