@@ -11,7 +11,7 @@ from hcg_fe2.fe2.localization import acoustic_ratio, fourth_order, half_sphere_d
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.ldpm.material import get_material
-from hcg_fe2.ldpm.mandel import mandel_from_tensor
+from hcg_fe2.ldpm.mandel import mandel_dyads, mandel_from_tensor
 from hcg_fe2.rve.spec import RVESpec
 
 E, NU = 3.0e4, 0.2
@@ -72,3 +72,13 @@ def test_rve_cell_field_is_one_while_elastic_and_drops_past_the_peak():
     assert np.all(ratios[:, 1] == 1.0)
     assert ratios[0, 0] == pytest.approx(1.0, abs=1e-8)       # elastic: the tangent is C_el
     assert ratios[-1, 0] < 0.0                               # past the peak in tension: localized
+
+
+def test_mandel_dyads_are_the_mandel_vectors_of_d_otimes_d():
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(5, 3))
+    A = rng.normal(size=(3, 3))
+    A = A + A.T
+    N = mandel_dyads(d)
+    assert np.abs(N - np.array([mandel_from_tensor(np.outer(v, v)) for v in d])).max() <= 1e-15 * np.abs(N).max()
+    assert np.abs(N @ mandel_from_tensor(A) - np.einsum("ni,ij,nj->n", d, A, d)).max() <= 1e-13

@@ -16,7 +16,7 @@ import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.fe2.material import GaussPointMaterial
-from hcg_fe2.ldpm.mandel import SQRT2, mandel_to_tensor_rows
+from hcg_fe2.ldpm.mandel import mandel_dyads, mandel_to_tensor_rows
 
 __all__ = ["isotropic_tangent", "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening", "RankineDamage"]
 
@@ -240,9 +240,7 @@ class RankineDamage(GaussPointMaterial):
         loading = eeq > state["kappa"]
         kappa = np.where(loading, eeq, state["kappa"])
         D, dD = self._damage(kappa)
-        nn = np.einsum("ia,ib->iab", n1, n1)
-        N = np.stack([nn[:, 0, 0], nn[:, 1, 1], nn[:, 2, 2], SQRT2 * nn[:, 1, 2], SQRT2 * nn[:, 0, 2],
-                      SQRT2 * nn[:, 0, 1]], axis=1)
+        N = mandel_dyads(n1)
         stress = (1.0 - D)[:, None] * ce
         tangent = (1.0 - D)[:, None, None] * self.C[None] - (dD * loading)[:, None, None] * np.einsum(
             "ia,ib->iab", ce, N @ self.C / self.E)

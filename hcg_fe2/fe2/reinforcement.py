@@ -29,7 +29,7 @@ import numpy as np
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.material import GaussPointMaterial, MaterialWrapper
 from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
-from hcg_fe2.ldpm.mandel import SQRT2
+from hcg_fe2.ldpm.mandel import mandel_dyads
 from hcg_fe2.ldpm.steel import uniaxial_j2
 
 __all__ = ["PERTURBATION", "segment_tet_lengths", "SmearedSteel", "smear_bars", "ReinforcedMaterial",
@@ -96,12 +96,6 @@ def _tet_volumes(X) -> np.ndarray:
     return np.abs(np.einsum("ki,ki->k", d[:, 0], np.cross(d[:, 1], d[:, 2]))) / 6.0
 
 
-def _mandel_dd(d) -> np.ndarray:
-    """(m, 6) Mandel vectors of d⊗d."""
-    return np.column_stack([d[:, 0] ** 2, d[:, 1] ** 2, d[:, 2] ** 2, SQRT2 * d[:, 1] * d[:, 2],
-                            SQRT2 * d[:, 0] * d[:, 2], SQRT2 * d[:, 0] * d[:, 1]])
-
-
 # ----------------------------------------------------------------------------------------------
 # layers per cell
 # ----------------------------------------------------------------------------------------------
@@ -147,7 +141,7 @@ class SmearedSteel:
         norm = np.linalg.norm(self.direction, axis=1)
         if m and np.abs(norm - 1.0).max() > 1e-9:
             raise InputError("SmearedSteel: the layer directions must be unit vectors")
-        self.mandel = _mandel_dd(self.direction)  # (m, 6) d⊗d
+        self.mandel = mandel_dyads(self.direction)  # (m, 6) d⊗d
         self.count = np.bincount(self.point, minlength=self.n_points).astype(np.int64)
 
     @classmethod

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 __all__ = ["SQRT2", "MANDEL_COMPONENTS", "MANDEL_PAIRS", "MANDEL_WEIGHTS", "mandel_from_tensor",
-           "mandel_to_tensor", "mandel_to_tensor_rows", "mandel_basis", "mandel_to_voigt_tangent"]
+           "mandel_to_tensor", "mandel_to_tensor_rows", "mandel_dyads", "mandel_basis", "mandel_to_voigt_tangent"]
 
 #: √2, the Mandel factor of the shear components.
 SQRT2 = math.sqrt(2.0)
@@ -49,6 +49,13 @@ def mandel_to_tensor_rows(m) -> np.ndarray:
     t[:, 0, 2] = t[:, 2, 0] = s * m[:, 4]
     t[:, 0, 1] = t[:, 1, 0] = s * m[:, 5]
     return t.reshape(-1, 9)
+
+
+def mandel_dyads(d) -> np.ndarray:
+    """(k, 6) Mandel vectors of the dyads d ⊗ d of (k, 3) vectors (e.g. bar directions, principal axes)."""
+    d = np.asarray(d, float).reshape(-1, 3)
+    return np.column_stack([d[:, 0] ** 2, d[:, 1] ** 2, d[:, 2] ** 2, SQRT2 * d[:, 1] * d[:, 2],
+                            SQRT2 * d[:, 0] * d[:, 2], SQRT2 * d[:, 0] * d[:, 1]])
 
 
 def mandel_basis() -> np.ndarray:
