@@ -20,8 +20,10 @@
 # active / indicator fields, checkpoints), ``elastic_reference/``, ``load_deflection.png``
 # (FE² curve, elastic line, the discrete run's curve if ``--discrete RUN_FOLDER`` names a
 # discrete run folder, e.g. the ``cg`` folder of ``demos/demo_deep_beam.py --beam B10 --models
-# cg``; and the active fraction of RVEs per increment) and ``summary.json`` (peak load, deflection
-# at peak, wall time, time per increment, active fractions, elastic slopes).
+# cg``; and the active fraction of RVEs per increment), ``damage_map.png`` (side view of the cells
+# coloured by their RVE's mean facet damage at the last stored increment, read back from the
+# XDMF file) and ``summary.json`` (peak load, deflection at peak, wall time, time per increment,
+# active fractions, elastic slopes, damage-map counts).
 #
 # ``--quick``: a coarse mesh (element size QUICK_ELEMENT_SIZE) and QUICK_STEPS increments up to a
 # plate displacement of QUICK_PLATE_MM, inside the elastic range (largest activation indicator
@@ -148,6 +150,38 @@ def plot(out: Path, fe2: dict, hist: dict, elastic: dict | None, discrete, title
     plt.close(fig)
 
 
+def damage_map(fields: Path, png: Path, title: str, field: str = "rve_mean_facet_damage") -> dict:
+    """Side view (x–z) of the cells' DG0 ``field`` at the last stored increment: the FE² crack map.
+
+    Cells whose RVE never activated are grey dots; the others are coloured by the field (the
+    weighted mean facet damage of the cell's RVE), drawn in increasing order so that the damaged
+    cells lie on top of the undamaged ones behind them (the beam has several cells across its
+    width). Returns the frame's load factor, the number of active cells and of cells above 0.1."""
+    import matplotlib.pyplot as plt
+
+    from hcg_fe2.io.results import save_figure
+    from hcg_fe2.io.xdmf import read_xdmf_frame
+
+    frame = read_xdmf_frame(fields, field)
+    active = read_xdmf_frame(fields, "active").values[:, 0] > 0.5
+    d = frame.values[:, 0]
+    xc = frame.cell_centroids()
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    ax.scatter(xc[~active, 0], xc[~active, 2], s=2, color="0.8", label="elastic (no RVE)")
+    order = np.flatnonzero(active)[np.argsort(d[active])]
+    sc = ax.scatter(xc[order, 0], xc[order, 2], c=d[order], s=14, cmap="inferno_r", vmin=0.0,
+                    vmax=max(0.1, float(d.max(initial=0.0))))
+    fig.colorbar(sc, ax=ax, label="RVE mean facet damage")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("z (mm)")
+    ax.set_title(f"{title}: plate displacement {frame.time:.3g} mm")
+    ax.legend(loc="upper right", fontsize=8)
+    save_figure(fig, png)
+    return {"fields": str(fields), "load_factor": frame.time, "active_cells": int(active.sum()),
+            "cells_damage_above_0.1": int(np.sum(d > 0.1)), "max_damage": float(d.max(initial=0.0))}
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -209,7 +243,6 @@ def main(argv=None) -> int:
         "elastic_slope_kN_per_mm": slope / 1e3,
         "timoshenko": {**theory, "stiffness_kN_per_mm": theory["stiffness_N_per_mm"] / 1e3},
         "slope_over_timoshenko": slope / theory["stiffness_N_per_mm"],
-        "fields": str(out / name / "fields.xdmf"),
         "versions": versions(),
     }
     if elastic is not None:
@@ -223,6 +256,11 @@ def main(argv=None) -> int:
         summary["discrete"] = {"history": str(discrete[2]), "peak_load_kN": float(discrete[1][j] / 1e3),
                                "deflection_at_peak_mm": float(discrete[0][j])}
     plot(out, fe2, hist, elastic, discrete, f"{layout.name} FE² ({args.model.upper()} RVE, {comm.size} ranks)")
+    # a restart writes its fields to fields_restart<k>.xdmf (k = 1, 2, …): map the latest
+    restarts = sorted((out / name).glob("fields_restart*.xdmf"), key=lambda f: int(f.stem[len("fields_restart"):]))
+    fields = restarts[-1] if restarts else out / name / "fields.xdmf"
+    if fields.is_file():
+        summary["damage_map"] = damage_map(fields, out / "damage_map.png", f"{layout.name} FE² ({args.model.upper()} RVE)")
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     print(f"{layout.name} FE² ({args.model}): {s.steps} increments{'' if s.completed else ' (NOT completed)'}, "
           f"plate {fe2['plate_mm'][-1]:.3f} mm, peak {summary['peak_load_kN']:.1f} kN at "

@@ -153,6 +153,10 @@ def check_fe2_beam(out: Path) -> None:
     assert 1.2 < s["slope_over_timoshenko"] < 1.7
     assert (out / "load_deflection.png").stat().st_size > 0
     assert (out / "fe2_cg" / "fields.xdmf").is_file()
+    # the damage map reads the last frame back from the XDMF file: no cell active, no damage
+    m = s["damage_map"]
+    assert m["load_factor"] == pytest.approx(0.04, abs=1e-12) and m["active_cells"] == 0
+    assert m["max_damage"] == 0.0 and (out / "damage_map.png").stat().st_size > 0
 
 
 CASES = {
