@@ -14,11 +14,13 @@
 #
 # Compression is computed by FE² on two meshes (element size h and h/2, ``--compression-meshes``):
 # past ε ≈ 1.5e-3 the FE² stress depends on the macro mesh (at 3e-3: 80.95 MPa with h = 50 mm,
-# 73.98 MPa with h = 25 mm; the discrete prism gives 67.88 MPa at either loading rate tried). The
-# RVE softens in compression once it is laterally free (unconfined peak 46 MPa), so the FE² prism
-# localizes between its confined ends and, with no regularization of that softening, its
-# response follows the mesh (docs/fe2.md, "The prism in compression"). The two FE² curves show
-# where FE² and discrete can be compared (up to ~1.5e-3, within 4 %) and where they cannot.
+# 73.98 MPa with h = 25 mm; the discrete prism gives 67.88 MPa at either loading rate tried). No
+# cell softens along its own path up to 3e-3 (a post-peak crack band changes nothing), but the
+# cells' tangents come close to losing ellipticity (localization indicator 1e-2 at 1.5e-3, where
+# the meshes part, and 1e-4 to 1e-3 at 3e-3): a nearly non-elliptic macro problem whose solution
+# follows the mesh, which no crack band can regularize (docs/fe2.md, "The prism in
+# compression"). The two FE² curves show where FE² and discrete can be compared (up to ~1.5e-3,
+# within 4 %) and where they cannot.
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25, discrete_tension,
