@@ -532,6 +532,14 @@ def test_runner_outputs_and_restart(tmp_path):
     assert info["steps"] == 6 and info["statistics"]["material"]["evaluations"] > 0
     h = read_history(tmp_path / "full" / "history.csv")
     assert h["top.Fz_N"][-1] > 0 and np.all(np.diff(h["top.uz_mm"]) > 0)
+    # fields every 2 increments, read back: frames at λ = 0, 1/3, 2/3, 1; the last one's top face
+    # sits at the prescribed displacement of the history
+    from hcg_fe2.io.xdmf import read_xdmf_frame, xdmf_times
+
+    assert np.allclose(xdmf_times(tmp_path / "full" / "fields.xdmf", "displacement_mm"), [0, 1 / 3, 2 / 3, 1], atol=1e-12)
+    u = read_xdmf_frame(tmp_path / "full" / "fields.xdmf", "displacement_mm")
+    top = np.isclose(u.points[:, 2], u.points[:, 2].max())
+    assert np.allclose(u.values[top, 2], h["top.uz_mm"][-1], rtol=1e-12, atol=0)
     # the per-increment cost split adds up: increments to the run's wall time, parts to the increment
     assert np.isclose(h["step_wall_s"].sum(), h["wall_time_s"][-1], rtol=1e-9, atol=1e-9)
     parts = h["step_material_max_s"] + h["step_assemble_s"] + h["step_solve_s"] + h["step_other_s"]

@@ -12,7 +12,7 @@ import pytest
 from hcg_fe2.config import ANY, Gone
 from hcg_fe2.errors import InputError
 from hcg_fe2.io.checkpoint import read_checkpoint, write_checkpoint
-from hcg_fe2.io.lifecycle import History, Progress, resolve_config, RunLifecycle
+from hcg_fe2.io.lifecycle import STOP_FILE, History, Progress, resolve_config, RunLifecycle
 
 
 class Toy:
@@ -24,6 +24,7 @@ class Toy:
     def __init__(self, n: int, x0: float = 3.0, fail_at: int | None = None):
         self.n, self.x0, self.fail_at = n, x0, fail_at
         self.x, self.k = x0, 0
+        self.stop_after = None
         self.history = History(["step", "x"], "toy history; x dimensionless")
         self.lc = None
 
@@ -40,6 +41,8 @@ class Toy:
         self.x = 0.5 * self.x + 1.0
         self.k += 1
         self.lc.step_done(self.k, [self.k, self.x], text=lambda: f"x = {self.x:.4f}")
+        if self.k == self.stop_after:      # a user creating the stop file during step k
+            (self.lc.outdir / STOP_FILE).write_text("")
         return None
 
     def checkpoint_state(self):
@@ -53,8 +56,9 @@ class Toy:
         self.x, self.k = float(arrays["x"][0]), int(manifest["step"])
 
 
-def _run(outdir, n=7, restart=False, max_steps=None, every=2, x0=3.0, fail_at=None):
+def _run(outdir, n=7, restart=False, max_steps=None, every=2, x0=3.0, fail_at=None, stop_after=None):
     toy = Toy(n, x0, fail_at)
+    toy.stop_after = stop_after
     lc = RunLifecycle("toy", {"n": n}, outdir, history=toy.history, checkpoint_every=every,
                       progress=Progress(n, 1, "step"))
     toy.lc = lc
@@ -83,6 +87,20 @@ def test_history_run_json_and_restart_round_trip(tmp_path):
     rest, toy2 = _run(tmp_path / "rs", restart=True)
     assert rest.completed and rest.steps == 7
     assert (tmp_path / "rs" / "history.csv").read_text() == (tmp_path / "full" / "history.csv").read_text()
+
+
+def test_stop_file_ends_the_run_with_a_checkpoint_and_restart_is_exact(tmp_path):
+    full, _ = _run(tmp_path / "full")
+    # the stop file appears during step 3: the run ends after it (no checkpoint due at 3 with
+    # every = 2, so the one at the end is written), the file is removed, the restart continues
+    part, toy = _run(tmp_path / "s", stop_after=3)
+    assert part.status == "interrupted" and part.steps == 3 and toy.x == 2.0 + 1.0 / 2 ** 3
+    assert "stop file" in part.reason and not (tmp_path / "s" / STOP_FILE).exists()
+    assert json.loads((tmp_path / "s" / "run.json").read_text())["status"] == "interrupted"
+    assert read_checkpoint(tmp_path / "s")[1]["step"] == 3
+    rest, _ = _run(tmp_path / "s", restart=True)
+    assert rest.completed and rest.steps == 7
+    assert (tmp_path / "s" / "history.csv").read_text() == (tmp_path / "full" / "history.csv").read_text()
 
 
 def test_a_failing_step_stops_the_run_with_its_reason(tmp_path):

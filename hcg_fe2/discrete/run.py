@@ -457,15 +457,15 @@ class DiscreteRun:
         self._xdmf = None
         if self.fields_every and out.get("xdmf", True):
             from dolfinx import fem
-            from dolfinx.io import XDMFFile
+
+            from hcg_fe2.io.xdmf import XdmfFieldWriter
 
             self._v3 = fem.VectorFunctionSpace(self.part.mesh, ("CG", 1))
             if not np.array_equal(self._v3.dofmap.list.array, self.part.space.dofmap.list.array):
                 raise RuntimeError("P1 dof layouts differ between the 3- and 6-component spaces")
             self._u3 = fem.Function(self._v3, name="displacement_mm")
             self._t3 = fem.Function(self._v3, name="rotation_rad")
-            self._xdmf = XDMFFile(self.comm, str(self.outdir / "fields.xdmf"), "w")
-            self._xdmf.write_mesh(self.part.mesh)
+            self._xdmf = XdmfFieldWriter(self.comm, self.outdir / "fields.xdmf", self.part.mesh)
         self._facet_frames: list = []
 
     def write_fields(self) -> None:
@@ -474,8 +474,7 @@ class DiscreteRun:
             n = self._u3.x.array.size // 3
             self._u3.x.array[:] = s._snapshot.q[:n, :3].reshape(-1)
             self._t3.x.array[:] = s._snapshot.q[:n, 3:].reshape(-1)
-            self._xdmf.write_function(self._u3, s.report_time)
-            self._xdmf.write_function(self._t3, s.report_time)
+            self._xdmf.write([self._u3, self._t3], s.report_time)
         if self.cfg.get("output", {}).get("facets", True):
             self._write_facets()
         if self.bars is not None:
@@ -514,8 +513,7 @@ class DiscreteRun:
         _write_pvd(self.outdir / "steel.pvd", frames)
 
     def close_fields(self) -> None:
-        if getattr(self, "_xdmf", None) is not None:
-            self._xdmf.close()
+        self._xdmf = None
 
     # ------------------------------------------------------------------ plot / run.json
     def plot(self) -> None:

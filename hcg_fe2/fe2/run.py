@@ -503,7 +503,7 @@ class FE2Run:
     def open_fields(self, append: bool = False) -> None:
         if not (self.fields_every and self.cfg.get("output", {}).get("xdmf", True)):
             return
-        from dolfinx.io import XDMFFile
+        from hcg_fe2.io.xdmf import XdmfFieldWriter
 
         path = self.outdir / "fields.xdmf"
         if append and path.is_file():
@@ -511,22 +511,16 @@ class FE2Run:
             while (self.outdir / f"fields_restart{k}.xdmf").exists():
                 k += 1
             path = self.outdir / f"fields_restart{k}.xdmf"
-        self._xdmf = XDMFFile(self.comm, str(path), "w")
-        self._xdmf.write_mesh(self.macro_mesh.mesh)
+        self._xdmf = XdmfFieldWriter(self.comm, path, self.macro_mesh.mesh)
 
     def write_fields(self) -> None:
         if self._xdmf is None:
             return
-        t = float(self.solver.load_factor)
         self.problem.u.x.scatter_forward()
-        self._xdmf.write_function(self.problem.u, t)
-        for f in self.problem.cell_functions():
-            self._xdmf.write_function(f, t)
+        self._xdmf.write([self.problem.u, *self.problem.cell_functions()], self.solver.load_factor)
 
     def close_fields(self) -> None:
-        if self._xdmf is not None:
-            self._xdmf.close()
-            self._xdmf = None
+        self._xdmf = None
 
     # ------------------------------------------------------------------ checkpoint
     def _node_input_index(self):

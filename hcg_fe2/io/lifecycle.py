@@ -17,7 +17,8 @@ One implementation of what every run command does around its numerics:
   one atomic file through :mod:`hcg_fe2.io.checkpoint` holding the command's state and the
   history rows, read with one collective verdict (rank 0 checks, every rank gets the answer);
 * **the loop** — :meth:`RunLifecycle.run`: restart, advance one step at a time up to
-  ``--max-steps``, checkpoint every ``checkpoint_every`` steps and at the end.
+  ``--max-steps`` or until a file ``STOP`` appears in the run folder, checkpoint every
+  ``checkpoint_every`` steps and at the end.
 
 A command supplies its schema and validation (to :func:`resolve_config`), and for the loop a
 *stepper* object (see :meth:`RunLifecycle.run`): its history, its ``advance()`` and its state
@@ -41,8 +42,14 @@ from hcg_fe2.io.results import read_history_csv, versions, write_history_csv, wr
 
 log = logging.getLogger(__name__)
 
+#: A file of this name in the run folder ends the run after the step in progress, as
+#: ``--max-steps`` would (status "interrupted"): history, run.json, fields and, where the command
+#: checkpoints at the end, a checkpoint are written; ``--restart`` continues. It is removed.
+STOP_FILE = "STOP"
+
 __all__ = ["resolve_config", "prepare_run_folder", "check_output_folder", "config_changes",
-           "RESTART_ALLOWED_CHANGES", "Progress", "History", "RunLifecycle", "RunOutcome", "check_max_steps"]
+           "RESTART_ALLOWED_CHANGES", "Progress", "History", "RunLifecycle", "RunOutcome", "check_max_steps",
+           "STOP_FILE"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -444,7 +451,8 @@ class RunLifecycle:
         step it completes.
 
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
-        stepper is finished, ``max_steps`` steps are done in total, or a step fails; the history is
+        stepper is finished, ``max_steps`` steps are done in total, a file :data:`STOP_FILE` is
+        found in ``outdir`` before a step (it is removed), or a step fails; the history is
         then written and, with ``checkpoint_every`` and ``checkpoint_at_end``, a last checkpoint saved.
         """
         check_max_steps(max_steps)
@@ -464,6 +472,10 @@ class RunLifecycle:
             if max_steps is not None and stepper.steps_done >= max_steps:
                 status, reason = "interrupted", f"--max-steps {max_steps} reached"
                 break
+            if self._stop_requested():
+                status, reason = "interrupted", f"stop file {self.outdir / STOP_FILE} found"
+                log.warning("stopping after step %d: %s (removed)", stepper.steps_done, reason)
+                break
             failure = stepper.advance()
             if failure:
                 status, reason = "stopped", str(failure)
@@ -473,6 +485,16 @@ class RunLifecycle:
         if self.checkpoint_every and self.checkpoint_at_end and self._last_checkpoint != stepper.steps_done:
             self.save_checkpoint(stepper)
         return RunOutcome(status, reason, int(stepper.steps_done))
+
+    def _stop_requested(self) -> bool:
+        """Whether ``outdir/STOP`` exists (rank 0 looks and removes it; every rank gets the answer)."""
+        found = False
+        if self.comm is None or self.comm.rank == 0:
+            f = self.outdir / STOP_FILE
+            found = f.exists()
+            if found:
+                f.unlink(missing_ok=True)
+        return bool(self.comm.bcast(found, root=0)) if self.comm is not None else found
 
     def step_done(self, k: int, row=None, text=None, fraction: float | None = None) -> None:
         """Bookkeeping after step ``k`` of :meth:`run`: record ``row`` (if any), report progress

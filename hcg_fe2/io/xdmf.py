@@ -1,10 +1,14 @@
 # SPDX-License-Identifier: MIT
-"""Reading back the XDMF + HDF5 field files that the FE² runs write (``fields.xdmf``).
+"""The XDMF + HDF5 field files of the runs (``fields.xdmf``): writing frame by frame, reading back.
 
-Owns the reader only; the files are written by DOLFINx's ``XDMFFile`` (``hcg_fe2.fe2.run``). The
-XDMF text names, per field and time, the HDF5 dataset that holds the values; the mesh grid names
-the geometry (node coordinates) and topology (cell → nodes) datasets. Used for plots made after a
-run (e.g. the FE² crack map of ``demos/demo_fe2_beam.py``) without DOLFINx or MPI.
+* :class:`XdmfFieldWriter` — DOLFINx's ``XDMFFile``, opened for each frame in append mode and
+  closed after it. Under MPI the HDF5 file is complete on disk only once it is closed, so a file
+  kept open for the whole run is unreadable after a kill; this one holds every frame written
+  before the kill. Used by the discrete and FE² runs.
+* :func:`read_xdmf_frame` — one field at one stored time, with the mesh, without DOLFINx or MPI:
+  the XDMF text names, per field and time, the HDF5 dataset that holds the values; the mesh grid
+  names the geometry (node coordinates) and topology (cell → nodes) datasets. Used for plots made
+  after a run (e.g. the FE² crack map of ``demos/demo_fe2_beam.py``).
 """
 from __future__ import annotations
 
@@ -17,9 +21,34 @@ import numpy as np
 
 from hcg_fe2.errors import InputError
 
-__all__ = ["XdmfFrame", "read_xdmf_frame", "xdmf_times"]
+__all__ = ["XdmfFieldWriter", "XdmfFrame", "read_xdmf_frame", "xdmf_times"]
 
 _XI = "{http://www.w3.org/2001/XInclude}"
+
+
+class XdmfFieldWriter:
+    """Fields of a DOLFINx mesh in ``path`` (collective: construct and write on every rank).
+
+    Args:
+        comm: the mesh's communicator.
+        path: the ``.xdmf`` file (its ``.h5`` sits next to it); created anew with the mesh.
+        mesh: the DOLFINx mesh the functions live on.
+    """
+
+    def __init__(self, comm, path, mesh):
+        from dolfinx.io import XDMFFile
+
+        self.comm, self.path = comm, Path(path)
+        with XDMFFile(comm, str(self.path), "w") as f:
+            f.write_mesh(mesh)
+
+    def write(self, functions, t: float) -> None:
+        """Append one frame: every function of ``functions`` at time ``t``; the files are closed after."""
+        from dolfinx.io import XDMFFile
+
+        with XDMFFile(self.comm, str(self.path), "a") as f:
+            for fn in functions:
+                f.write_function(fn, float(t))
 
 
 @dataclass(frozen=True)
