@@ -94,13 +94,31 @@ def test_restart_gives_the_uninterrupted_history(specimen_file, tmp_path):
     comm = MPI.COMM_WORLD
     out = _shared_dir(tmp_path)
     base = small_compression_config(specimen_file)
-    base["output"]["checkpoint_every"] = 200
+    base["output"].update(checkpoint_every=200, fields_every=100)
     cfg = resolve_config(config=base)
     full = run(cfg, out / "full", comm)
-    run(cfg, out / "split", comm, max_steps=200)          # "killed" right after a checkpoint
+    # stopped at step 250, 50 steps after its last checkpoint (and with a frame at 250, written at
+    # the stop): the restart goes on from step 200
+    run(cfg, out / "split", comm, max_steps=250)
     resumed = run(cfg, out / "split", comm, restart=True)
     assert resumed.steps == full.steps
     if comm.rank == 0:
+        # the frames before the restart are kept: the facet series is the uninterrupted one, the
+        # XDMF frames are in fields.xdmf up to the restart time and in fields_restart1.xdmf after
+        import xml.etree.ElementTree as ET
+
+        from hcg_fe2.io.xdmf import xdmf_times
+
+        def pvd(folder):
+            return [(d.get("timestep"), d.get("file")) for d in ET.parse(folder / "facets.pvd").getroot().iter("DataSet")]
+
+        assert pvd(out / "split") == pvd(out / "full") and len(pvd(out / "full")) >= 3
+        t_full = xdmf_times(out / "full" / "fields.xdmf", "displacement_mm")
+        t_restart = xdmf_times(out / "split" / "fields_restart1.xdmf", "displacement_mm")
+        t_first = xdmf_times(out / "split" / "fields.xdmf", "displacement_mm")   # up to the stop (250)
+        n = len(t_full) - len(t_restart)
+        assert 1 <= n < len(t_full) and np.allclose(t_restart, t_full[n:], rtol=1e-12, atol=0)
+        assert np.allclose(t_first[:n], t_full[:n], rtol=1e-12, atol=0) and t_first[n] < t_restart[0]
         a = read_history(out / "full" / "history.csv")
         b = read_history(out / "split" / "history.csv")
         assert a.keys() == b.keys()

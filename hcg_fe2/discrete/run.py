@@ -319,7 +319,7 @@ class DiscreteRun:
 
     def started(self, restart: bool) -> None:
         """Open the fields file once the state is set (a refused restart writes nothing)."""
-        self.open_fields()
+        self.open_fields(restart)
 
     def finished(self) -> bool:
         return self.solver.step_count >= self.n_steps
@@ -452,21 +452,26 @@ class DiscreteRun:
         # locally at the next step, so only rank 0 carries the (already reduced) values
 
     # ------------------------------------------------------------------ fields
-    def open_fields(self):
+    def open_fields(self, restart: bool = False):
+        """Field outputs. A restart writes its XDMF frames to ``fields_restart<k>.xdmf`` and
+        continues the facet and steel VTU series after their frames up to the restart time (the
+        frames written after the checkpoint, before the run was stopped, are written again)."""
         out = self.cfg.get("output", {})
         self._xdmf = None
         if self.fields_every and out.get("xdmf", True):
             from dolfinx import fem
 
-            from hcg_fe2.io.xdmf import XdmfFieldWriter
+            from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 
             self._v3 = fem.VectorFunctionSpace(self.part.mesh, ("CG", 1))
             if not np.array_equal(self._v3.dofmap.list.array, self.part.space.dofmap.list.array):
                 raise RuntimeError("P1 dof layouts differ between the 3- and 6-component spaces")
             self._u3 = fem.Function(self._v3, name="displacement_mm")
             self._t3 = fem.Function(self._v3, name="rotation_rad")
-            self._xdmf = XdmfFieldWriter(self.comm, self.outdir / "fields.xdmf", self.part.mesh)
-        self._facet_frames: list = []
+            self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, restart), self.part.mesh)
+        t = self.solver.report_time
+        self._facet_frames = _read_pvd(self.outdir / "facets.pvd", t) if restart else []
+        self._steel_frames = _read_pvd(self.outdir / "steel.pvd", t) if restart else []
 
     def write_fields(self) -> None:
         s = self.solver
@@ -504,7 +509,7 @@ class DiscreteRun:
     def _write_steel(self) -> None:
         if self.comm.rank != 0:
             return
-        frames = self.__dict__.setdefault("_steel_frames", [])
+        frames = self._steel_frames
         d = self.outdir / "steel"
         d.mkdir(parents=True, exist_ok=True)
         name = f"steel_{len(frames):05d}.vtu"
@@ -585,6 +590,17 @@ def _write_pvd(path: Path, frames) -> None:
         for t, fn in frames:
             fh.write(f'<DataSet timestep="{t:.9e}" file="{fn}"/>\n')
         fh.write("</Collection>\n</VTKFile>\n")
+
+
+def _read_pvd(path: Path, until: float) -> list:
+    """The (time, relative file) frames of a ParaView collection written by :func:`_write_pvd`
+    up to time ``until`` (relative round-off allowed); [] when there is no such file."""
+    import xml.etree.ElementTree as ET
+
+    if not path.is_file():
+        return []
+    frames = [(float(d.get("timestep")), d.get("file")) for d in ET.parse(path).getroot().iter("DataSet")]
+    return [(t, f) for t, f in frames if t <= until * (1 + 1e-8)]
 
 
 def read_history(path) -> dict:

@@ -503,15 +503,9 @@ class FE2Run:
     def open_fields(self, append: bool = False) -> None:
         if not (self.fields_every and self.cfg.get("output", {}).get("xdmf", True)):
             return
-        from hcg_fe2.io.xdmf import XdmfFieldWriter
+        from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 
-        path = self.outdir / "fields.xdmf"
-        if append and path.is_file():
-            k = 1
-            while (self.outdir / f"fields_restart{k}.xdmf").exists():
-                k += 1
-            path = self.outdir / f"fields_restart{k}.xdmf"
-        self._xdmf = XdmfFieldWriter(self.comm, path, self.macro_mesh.mesh)
+        self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, append), self.macro_mesh.mesh)
 
     def write_fields(self) -> None:
         if self._xdmf is None:

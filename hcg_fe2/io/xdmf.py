@@ -21,9 +21,22 @@ import numpy as np
 
 from hcg_fe2.errors import InputError
 
-__all__ = ["XdmfFieldWriter", "XdmfFrame", "read_xdmf_frame", "xdmf_times"]
+__all__ = ["XdmfFieldWriter", "XdmfFrame", "fields_path", "read_xdmf_frame", "xdmf_times"]
 
 _XI = "{http://www.w3.org/2001/XInclude}"
+
+
+def fields_path(outdir, restart: bool) -> Path:
+    """``outdir/fields.xdmf``; for a restart next to an existing one, the first free
+    ``fields_restart<k>.xdmf`` (k = 1, 2, …), so that the frames before the restart are kept."""
+    outdir = Path(outdir)
+    path = outdir / "fields.xdmf"
+    if restart and path.is_file():
+        k = 1
+        while (outdir / f"fields_restart{k}.xdmf").exists():
+            k += 1
+        path = outdir / f"fields_restart{k}.xdmf"
+    return path
 
 
 class XdmfFieldWriter:
