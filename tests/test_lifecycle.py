@@ -154,6 +154,15 @@ def test_progress_line(caplog):
     assert rate == pytest.approx(1.0, rel=0.01)     # 4 increments in 4 s
     assert line.endswith("ETA 4 s")                 # 4 left at 1/s
     assert p.line(6, fraction=0.8).endswith("ETA 1 s")   # 0.2 → 0.8 of the work in 4 s: 0.2 left in 1.3 s
+    assert p.line(6, fraction=0.8).startswith("increment 6 (80.0 % of the work)  ")
+    # a restart after cut-backs: 15 of 18 planned increments done, but only 40 % of the load path;
+    # 100 s for the next 5 % leave 1100 s (the planned count would give 15/18 = 83 % and no ETA)
+    q = Progress(total=18, every=1, unit="increment", logger=logger)
+    q.restart(15, fraction=0.40)
+    q.t0 -= 100.0
+    assert q.line(16, fraction=0.45).endswith("ETA 1100 s")
+    q.restart(15)
+    assert q.line(16, fraction=0.45).endswith("ETA unknown")
     with caplog.at_level(logging.INFO, logger="tests.progress"):
         p.report(4, "not due")
         p.report(5, lambda: "due")

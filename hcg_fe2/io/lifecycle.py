@@ -209,9 +209,11 @@ class Progress:
         self.restart(start)
         self.log = logger or log
 
-    def restart(self, start: int) -> None:
-        """Count the rate from ``start`` steps, now."""
+    def restart(self, start: int, fraction: float | None = None) -> None:
+        """Count the rate from ``start`` steps, now; ``fraction`` (0..1): the work done by then,
+        when the steps are not of equal size (default ``start / total``)."""
         self.start, self.t0 = int(start), time.perf_counter()
+        self.f0 = None if fraction is None else float(fraction)
 
     def due(self, k: int) -> bool:
         """True if step ``k`` is reported."""
@@ -223,16 +225,19 @@ class Progress:
 
     def line(self, k: int, text: str = "", fraction: float | None = None) -> str:
         """The progress line of step ``k``; ``fraction`` (0..1) of the work done, if the steps are
-        not of equal size (default ``k / total``), sets the ETA."""
+        not of equal size (default ``k / total``), sets the ETA and is shown instead of ``k/N``
+        (cut-backs make N only a plan)."""
         rate = self.rate(k)
         elapsed = time.perf_counter() - self.t0
+        middle = f"  {text}" if text else ""
         if fraction is None:
             eta = (self.total - k) / max(rate, 1e-9)
-        else:
-            f0 = self.start / max(self.total, 1)
-            eta = elapsed * (1.0 - fraction) / max(fraction - f0, 1e-9)
-        middle = f"  {text}" if text else ""
-        return f"{self.unit} {k}/{self.total}{middle}  {rate:.3g} {self.unit}s/s  ETA {max(eta, 0.0):.0f} s"
+            return f"{self.unit} {k}/{self.total}{middle}  {rate:.3g} {self.unit}s/s  ETA {max(eta, 0.0):.0f} s"
+        f0 = self.f0 if self.f0 is not None else self.start / max(self.total, 1)
+        done = fraction - f0
+        eta = f"{elapsed * (1.0 - fraction) / done:.0f} s" if done > 0 else "unknown"
+        return (f"{self.unit} {k} ({100 * fraction:.1f} % of the work){middle}  {rate:.3g} {self.unit}s/s  "
+                f"ETA {eta}")
 
     def report(self, k: int, text=None, fraction: float | None = None, force: bool = False) -> None:
         """Log the line of step ``k`` if it is due (or ``force``); ``text`` may be a callable
@@ -447,7 +452,8 @@ class RunLifecycle:
         cannot go on), and for checkpoints ``checkpoint_state()``, ``check_checkpoint(arrays,
         manifest, path)`` and ``restore_checkpoint(arrays, manifest)``; optionally
         ``started(restart)``, called once the state is set, before the first step (e.g. to open
-        field files, so a refused restart writes nothing). It calls :meth:`step_done` for every
+        field files, so a refused restart writes nothing), and ``path_fraction()`` (0..1, the
+        work done, when the steps differ in size: the ETA after a restart counts from it). It calls :meth:`step_done` for every
         step it completes.
 
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
@@ -464,7 +470,8 @@ class RunLifecycle:
         if hasattr(stepper, "started"):
             stepper.started(restart)
         if self.progress is not None:
-            self.progress.restart(stepper.steps_done)
+            fraction = stepper.path_fraction() if hasattr(stepper, "path_fraction") else None
+            self.progress.restart(stepper.steps_done, fraction)
         self._last_checkpoint = stepper.steps_done if restart else None
         self._stepper = stepper
         status, reason = "completed", ""
