@@ -256,10 +256,14 @@ def main(argv=None) -> int:
         summary["discrete"] = {"history": str(discrete[2]), "peak_load_kN": float(discrete[1][j] / 1e3),
                                "deflection_at_peak_mm": float(discrete[0][j])}
     plot(out, fe2, hist, elastic, discrete, f"{layout.name} FE² ({args.model.upper()} RVE, {comm.size} ranks)")
-    # a restart writes its fields to fields_restart<k>.xdmf (k = 1, 2, …): map the latest
+    # a restart writes its fields to fields_restart<k>.xdmf (k = 1, 2, …): map the latest frame
+    # (a restart that ended at once holds the mesh and no frame)
+    from hcg_fe2.io.xdmf import xdmf_times
+
     restarts = sorted((out / name).glob("fields_restart*.xdmf"), key=lambda f: int(f.stem[len("fields_restart"):]))
-    fields = restarts[-1] if restarts else out / name / "fields.xdmf"
-    if fields.is_file():
+    written = [f for f in [out / name / "fields.xdmf", *restarts] if f.is_file() and xdmf_times(f, "active")]
+    if written:
+        fields = written[-1]
         summary["damage_map"] = damage_map(fields, out / "damage_map.png", f"{layout.name} FE² ({args.model.upper()} RVE)")
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     print(f"{layout.name} FE² ({args.model}): {s.steps} increments{'' if s.completed else ' (NOT completed)'}, "

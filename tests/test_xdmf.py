@@ -69,6 +69,9 @@ def test_bad_names_are_refused(tmp_path):
         read_xdmf_frame(path, "u", 2)
     with pytest.raises(InputError, match="does not exist"):
         read_xdmf_frame(tmp_path / "none.xdmf", "u")
+    (tmp_path / "f.h5").write_bytes(b"not an HDF5 file")
+    with pytest.raises(InputError, match="f.h5: unreadable HDF5 file"):
+        read_xdmf_frame(path, "u")
 
 
 def _writer_frames(path, comm):

@@ -98,7 +98,11 @@ def _dataset(path: Path, item) -> np.ndarray:
     h5 = path.parent / fname
     if not h5.is_file():
         raise InputError(f"{path}: its data file {h5} does not exist")
-    with h5py.File(h5, "r") as f:
+    try:
+        f = h5py.File(h5, "r")
+    except OSError as e:   # e.g. an MPI-IO file that was never closed (a killed run's)
+        raise InputError(f"{h5}: unreadable HDF5 file ({e}), named by {path}") from None
+    with f:
         if dset not in f:
             raise InputError(f"{h5}: no dataset {dset} (named by {path})")
         return np.asarray(f[dset])
