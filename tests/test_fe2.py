@@ -239,6 +239,18 @@ def test_newton_converges_quadratically_hardening_model(prism):
     assert rates and np.median(rates) > 1.8 and max(rates) > 1.9
 
 
+def test_a_step_capped_at_a_path_point_does_not_shrink_the_next_ones(prism):
+    """Path 0 → 0.3 → 1 with nominal increments of 0.2 and no growth: 0.2, 0.1 (capped at the
+    path point), then 0.2, 0.2, 0.2, 0.1 — the capped step is not carried on (it was: seven
+    steps of 0.1 after it)."""
+    p = MacroProblem(prism, lambda n, gi: IsotropicElastic(30e3, 0.2, n, gi), clamped((0.0, 0.0, 0.01)))
+    s = IncrementalSolver(p, NewtonOptions(rtol=1e-12, atol=1e-10), StepOptions(grow_factor=1.0))
+    recs = s.advance_to(0.3, nominal_increment=0.2) + s.advance_to(1.0, nominal_increment=0.2)
+    steps = np.diff([0.0] + [r.load_factor for r in recs])
+    assert np.allclose(steps, [0.2, 0.1, 0.2, 0.2, 0.2, 0.1], rtol=0, atol=1e-12), steps
+    assert s.load_factor == 1.0
+
+
 def test_cutback_restores_committed_state_exactly(prism):
     def make(n, gi):
         return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi, max_strain_increment=2.5e-4)

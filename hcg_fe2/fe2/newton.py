@@ -346,17 +346,21 @@ class IncrementalSolver:
         if nominal == 0.0 or span == 0.0:
             return []
         sign = 1.0 if span > 0 else -1.0
+        # inc: the increment carried from step to step (cut back, grown, never above nominal);
+        # step: this step's, inc capped at the target. A step capped at the target (a point of
+        # the load path) does not shrink the increments after it.
         inc = nominal if self.increment is None else min(abs(self.increment), nominal)
         out = []
         while sign * (target - self.load_factor) > 1e-14 * max(abs(target), 1.0):
-            inc = min(inc, sign * (target - self.load_factor))
+            step = min(inc, sign * (target - self.load_factor))
+            capped = step < inc
             t0 = time.perf_counter()
             ev0 = self._evaluations()
             attempts, failures = 0, []
             while True:
                 attempts += 1
                 self.total_attempts += 1
-                lam = self.load_factor + sign * inc
+                lam = self.load_factor + sign * step
                 if sign * (target - lam) < 1e-12 * max(abs(target), 1.0):
                     lam = target
                 p.set_load(lam)
@@ -373,8 +377,9 @@ class IncrementalSolver:
                     p.set_load(self.load_factor)
                     raise ConvergenceError(
                         f"no convergence from λ = {self.load_factor:.6g} after {self.steps.max_cutbacks} "
-                        f"cut-backs (last: {res.reason}, increment {inc:.3e})")
-                inc *= self.steps.cutback_factor
+                        f"cut-backs (last: {res.reason}, increment {step:.3e})")
+                step *= self.steps.cutback_factor
+                inc, capped = step, False
             p.commit()
             self.load_factor = lam
             rec = StepRecord(step=len(self.records) + 1, load_factor=lam, iterations=res.iterations,
@@ -385,7 +390,7 @@ class IncrementalSolver:
             out.append(rec)
             if self.on_step is not None:
                 self.on_step(rec)
-            if attempts == 1 and res.iterations <= self.steps.easy_iterations:
+            if attempts == 1 and res.iterations <= self.steps.easy_iterations and not capped:
                 inc = min(nominal, inc * self.steps.grow_factor)
             self.increment = inc
         return out
