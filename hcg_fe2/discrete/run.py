@@ -468,7 +468,7 @@ class DiscreteRun:
                 raise RuntimeError("P1 dof layouts differ between the 3- and 6-component spaces")
             self._u3 = fem.Function(self._v3, name="displacement_mm")
             self._t3 = fem.Function(self._v3, name="rotation_rad")
-            self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, restart), self.part.mesh)
+            self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, restart, self.comm), self.part.mesh)
         t = self.solver.report_time
         self._facet_frames = _read_pvd(self.outdir / "facets.pvd", t) if restart else []
         self._steel_frames = _read_pvd(self.outdir / "steel.pvd", t) if restart else []

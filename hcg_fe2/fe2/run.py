@@ -505,7 +505,7 @@ class FE2Run:
             return
         from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 
-        self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, append), self.macro_mesh.mesh)
+        self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, append, self.comm), self.macro_mesh.mesh)
 
     def write_fields(self) -> None:
         if self._xdmf is None:

@@ -26,17 +26,20 @@ __all__ = ["XdmfFieldWriter", "XdmfFrame", "fields_path", "read_xdmf_frame", "xd
 _XI = "{http://www.w3.org/2001/XInclude}"
 
 
-def fields_path(outdir, restart: bool) -> Path:
+def fields_path(outdir, restart: bool, comm=None) -> Path:
     """``outdir/fields.xdmf``; for a restart next to an existing one, the first free
-    ``fields_restart<k>.xdmf`` (k = 1, 2, …), so that the frames before the restart are kept."""
+    ``fields_restart<k>.xdmf`` (k = 1, 2, …), so that the frames before the restart are kept.
+    With ``comm`` (collective) rank 0 chooses and every rank gets its choice: a rank that looked
+    after another had created the file would choose the next name."""
     outdir = Path(outdir)
     path = outdir / "fields.xdmf"
-    if restart and path.is_file():
-        k = 1
-        while (outdir / f"fields_restart{k}.xdmf").exists():
-            k += 1
-        path = outdir / f"fields_restart{k}.xdmf"
-    return path
+    if comm is None or comm.rank == 0:
+        if restart and path.is_file():
+            k = 1
+            while (outdir / f"fields_restart{k}.xdmf").exists():
+                k += 1
+            path = outdir / f"fields_restart{k}.xdmf"
+    return Path(comm.bcast(str(path), root=0)) if comm is not None else path
 
 
 class XdmfFieldWriter:
