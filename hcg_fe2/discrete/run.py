@@ -36,6 +36,7 @@ from hcg_fe2.io.lifecycle import (check_max_steps, History, prepare_run_folder, 
                                   RunLifecycle)
 from hcg_fe2.io.results import plot_history_columns, read_history_csv
 from hcg_fe2.io.vtk import write_facets_vtu
+from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 from hcg_fe2.ldpm.facet_law import facet_damage
 from hcg_fe2.ldpm.material import material_from_config
 
@@ -460,8 +461,6 @@ class DiscreteRun:
         self._xdmf = None
         if self.fields_every and out.get("xdmf", True):
             from dolfinx import fem
-
-            from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 
             self._v3 = fem.VectorFunctionSpace(self.part.mesh, ("CG", 1))
             if not np.array_equal(self._v3.dofmap.list.array, self.part.space.dofmap.list.array):

@@ -51,6 +51,7 @@ from hcg_fe2.io.checkpoint import pickled, unpickled
 from hcg_fe2.io.lifecycle import (check_max_steps, History, prepare_run_folder, Progress, resolve_config as _resolve,
                                   RunLifecycle)
 from hcg_fe2.io.results import plot_history_columns, read_history_csv
+from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 from hcg_fe2.rve.spec import RVESpec
 
 log = logging.getLogger(__name__)
@@ -503,8 +504,6 @@ class FE2Run:
     def open_fields(self, append: bool = False) -> None:
         if not (self.fields_every and self.cfg.get("output", {}).get("xdmf", True)):
             return
-        from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
-
         self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, append, self.comm), self.macro_mesh.mesh)
 
     def write_fields(self) -> None:
