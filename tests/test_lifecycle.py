@@ -56,11 +56,12 @@ class Toy:
         self.x, self.k = float(arrays["x"][0]), int(manifest["step"])
 
 
-def _run(outdir, n=7, restart=False, max_steps=None, every=2, x0=3.0, fail_at=None, stop_after=None):
+def _run(outdir, n=7, restart=False, max_steps=None, every=2, x0=3.0, fail_at=None, stop_after=None,
+         progress_every=1):
     toy = Toy(n, x0, fail_at)
     toy.stop_after = stop_after
     lc = RunLifecycle("toy", {"n": n}, outdir, history=toy.history, checkpoint_every=every,
-                      progress=Progress(n, 1, "step"))
+                      progress=Progress(n, progress_every, "step"))
     toy.lc = lc
     outcome = lc.run(toy, restart=restart, max_steps=max_steps)
     lc.write_run_json({"final_x": toy.x}, outcome=outcome, seeds={"toy": 0})
@@ -101,6 +102,10 @@ def test_stop_file_ends_the_run_with_a_checkpoint_and_restart_is_exact(tmp_path)
     rest, _ = _run(tmp_path / "s", restart=True)
     assert rest.completed and rest.steps == 7
     assert (tmp_path / "s" / "history.csv").read_text() == (tmp_path / "full" / "history.csv").read_text()
+    # with a progress line every 3 steps the file is looked for after steps 3, 6: created during
+    # step 1, it ends the run after step 3
+    part, toy = _run(tmp_path / "p", stop_after=1, progress_every=3)
+    assert part.status == "interrupted" and part.steps == 3 and not (tmp_path / "p" / STOP_FILE).exists()
 
 
 def test_a_failing_step_stops_the_run_with_its_reason(tmp_path):

@@ -42,9 +42,10 @@ from hcg_fe2.io.results import read_history_csv, versions, write_history_csv, wr
 
 log = logging.getLogger(__name__)
 
-#: A file of this name in the run folder ends the run after the step in progress, as
-#: ``--max-steps`` would (status "interrupted"): history, run.json, fields and, where the command
-#: checkpoints at the end, a checkpoint are written; ``--restart`` continues. It is removed.
+#: A file of this name in the run folder ends the run, as ``--max-steps`` would (status
+#: "interrupted"): history, run.json, fields and, where the command checkpoints at the end, a
+#: checkpoint are written; ``--restart`` continues. It is removed. It is looked for after every
+#: step whose progress line is due (every step when the progress is reported every step).
 STOP_FILE = "STOP"
 
 __all__ = ["resolve_config", "prepare_run_folder", "check_output_folder", "config_changes",
@@ -458,7 +459,7 @@ class RunLifecycle:
 
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
         stepper is finished, ``max_steps`` steps are done in total, a file :data:`STOP_FILE` is
-        found in ``outdir`` before a step (it is removed), or a step fails; the history is
+        found in ``outdir`` after a step with a progress line due (it is removed), or a step fails; the history is
         then written and, with ``checkpoint_every`` and ``checkpoint_at_end``, a last checkpoint saved.
         """
         check_max_steps(max_steps)
@@ -479,7 +480,7 @@ class RunLifecycle:
             if max_steps is not None and stepper.steps_done >= max_steps:
                 status, reason = "interrupted", f"--max-steps {max_steps} reached"
                 break
-            if self._stop_requested():
+            if self._stop_due(stepper.steps_done) and self._stop_requested():
                 status, reason = "interrupted", f"stop file {self.outdir / STOP_FILE} found"
                 log.warning("stopping after step %d: %s (removed)", stepper.steps_done, reason)
                 break
@@ -492,6 +493,13 @@ class RunLifecycle:
         if self.checkpoint_every and self.checkpoint_at_end and self._last_checkpoint != stepper.steps_done:
             self.save_checkpoint(stepper)
         return RunOutcome(status, reason, int(stepper.steps_done))
+
+    def _stop_due(self, k: int) -> bool:
+        """Look for the stop file before step k + 1 when a progress line is due at k (every
+        step without progress lines): a look is a file test and a broadcast, kept out of
+        the explicit steps in between."""
+        every = self.progress.every if self.progress is not None else 0
+        return every <= 1 or k % every == 0
 
     def _stop_requested(self) -> bool:
         """Whether ``outdir/STOP`` exists (rank 0 looks and removes it; every rank gets the answer)."""
