@@ -260,11 +260,13 @@ def main(argv=None) -> int:
     # (a restart that ended at once holds the mesh and no frame)
     from hcg_fe2.io.xdmf import xdmf_times
 
-    restarts = sorted((out / name).glob("fields_restart*.xdmf"), key=lambda f: int(f.stem[len("fields_restart"):]))
+    restarts = sorted((out / name).glob("fields_restart*.xdmf"),
+                      key=lambda f: int(f.stem[len("fields_restart"):]))
     written = [f for f in [out / name / "fields.xdmf", *restarts] if f.is_file() and xdmf_times(f, "active")]
     if written:
         fields = written[-1]
-        summary["damage_map"] = damage_map(fields, out / "damage_map.png", f"{layout.name} FE² ({args.model.upper()} RVE)")
+        summary["damage_map"] = damage_map(fields, out / "damage_map.png",
+                                           f"{layout.name} FE² ({args.model.upper()} RVE)")
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     print(f"{layout.name} FE² ({args.model}): {s.steps} increments{'' if s.completed else ' (NOT completed)'}, "
           f"plate {fe2['plate_mm'][-1]:.3f} mm, peak {summary['peak_load_kN']:.1f} kN at "

@@ -454,13 +454,14 @@ class RunLifecycle:
         manifest, path)`` and ``restore_checkpoint(arrays, manifest)``; optionally
         ``started(restart)``, called once the state is set, before the first step (e.g. to open
         field files, so a refused restart writes nothing), and ``path_fraction()`` (0..1, the
-        work done, when the steps differ in size: the ETA after a restart counts from it). It calls :meth:`step_done` for every
-        step it completes.
+        work done, when the steps differ in size: the ETA after a restart counts from it). It
+        calls :meth:`step_done` for every step it completes.
 
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
         stepper is finished, ``max_steps`` steps are done in total, a file :data:`STOP_FILE` is
-        found in ``outdir`` after a step with a progress line due (it is removed), or a step fails; the history is
-        then written and, with ``checkpoint_every`` and ``checkpoint_at_end``, a last checkpoint saved.
+        found in ``outdir`` after a step with a progress line due (it is removed), or a step
+        fails; the history is then written and, with ``checkpoint_every`` and
+        ``checkpoint_at_end``, a last checkpoint saved.
         """
         check_max_steps(max_steps)
         if self.history is None:
