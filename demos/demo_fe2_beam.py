@@ -32,6 +32,7 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import time
@@ -200,9 +201,12 @@ def main(argv=None) -> int:
     cfg = resolve_config(config_path(args.model), overrides)
     el_cfg = None
     if not args.skip_elastic:
-        el_cfg = resolve_config(config_path(args.model), overrides + [
-            "material.model='ldpm_elastic'", "material.regularization='none'", "output.fields_every=0",
-            "output.checkpoint_every=0"])
+        # the same beam with the RVEs' elastic tangent: no regularization, so no crack_band_* keys
+        el_cfg = copy.deepcopy(cfg)
+        el_cfg["material"] = {k: v for k, v in el_cfg["material"].items() if not k.startswith("crack_band_")}
+        el_cfg["material"].update(model="ldpm_elastic", regularization="none")
+        el_cfg["output"].update(fields_every=0, checkpoint_every=0)
+        el_cfg = resolve_config(config=el_cfg)
     layout = deep_beam_layout(cfg["reinforcement"].get("preset", "B10"))
     name = f"fe2_{args.model}" if args.model in ("cg", "fs") else "fe2"
     comm.barrier()

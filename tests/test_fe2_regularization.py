@@ -198,6 +198,17 @@ def test_config_builds_the_post_peak_band_over_the_adaptive_rves():
     bif = build_material_factory(resolve_config(config={**cfg, "material": {**cfg["material"],
                                                                          "crack_band_switch": "bifurcation"}}), mm)
     assert bif(gi.size, gi).switch == "bifurcation"
+    assert m.tolerance == 1e-6                                                    # the default
+    loose = build_material_factory(resolve_config(config={**cfg, "material": {**cfg["material"],
+                                                                           "crack_band_tolerance": 1e-4}}), mm)
+    assert loose(gi.size, gi).tolerance == 1e-4
+    for bad in (0.0, 1.0, "1e-4", True):
+        with pytest.raises(InputError, match="material.crack_band_tolerance = .* must be a number in \\(0, 1\\)"):
+            resolve_config(config={**cfg, "material": {**cfg["material"], "crack_band_tolerance": bad}})
+    with pytest.raises(InputError, match="material.crack_band_tolerance needs material.regularization = "
+                                         "'crack_band_post_peak' \\(got 'crack_band'\\)"):
+        resolve_config(config={**cfg, "material": {**cfg["material"], "regularization": "crack_band",
+                                                   "crack_band_tolerance": 1e-4}})
     with pytest.raises(InputError, match="material.crack_band_switch = 'bifurcation' needs material.regularization"):
         resolve_config(config={**cfg, "material": {**cfg["material"], "regularization": "crack_band",
                                                    "crack_band_switch": "bifurcation"}})

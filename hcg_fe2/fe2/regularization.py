@@ -43,7 +43,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["REGULARIZATIONS", "BAND_WIDTHS", "BAND_SWITCHES", "cell_sizes", "projected_widths", "crack_normals",
            "length_scale_factors", "max_cell_size", "check_scaled_length", "check_regularization",
-           "check_band_width", "check_band_switch", "PostPeakCrackBand"]
+           "check_band_width", "check_band_switch", "check_band_tolerance", "BAND_TOLERANCE",
+           "PostPeakCrackBand"]
 
 #: Values of ``[material] regularization``.
 REGULARIZATIONS = ("none", "crack_band", "crack_band_post_peak")
@@ -53,6 +54,8 @@ BAND_WIDTHS = ("volume", "projected")
 #: Values of ``[material] crack_band_switch`` (``"crack_band_post_peak"``): a cell switches at its
 #: first softening increment (Δσ:Δε < 0), or also once its tangent loses ellipticity (Rice 1976).
 BAND_SWITCHES = ("softening", "bifurcation")
+#: Default of ``[material] crack_band_tolerance``: relative residual of the band's local Newton.
+BAND_TOLERANCE = 1e-6
 
 
 def check_regularization(value) -> str:
@@ -86,6 +89,24 @@ def check_band_width(value, regularization: str) -> str:
                          f"'crack_band_post_peak' (got {regularization!r}): the crack normal is known only at "
                          f"the switch")
     return str(value)
+
+
+def check_band_tolerance(value, regularization: str) -> float:
+    """The ``[material] crack_band_tolerance`` value (None: not given, BAND_TOLERANCE), checked
+    against the regularization (InputError).
+
+    The band's local Newton stops at ``|r|∞ ≤ tolerance · max(|e|∞, |ε|∞)``; RVE states accepted
+    at stagnation (``[material.rve.solver] stagnation_tolerance``) settle only to about that
+    tolerance, so the band's must not be much tighter (docs/fe2.md, "Post-peak crack band").
+    """
+    if value is None:
+        return BAND_TOLERANCE
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < float(value) < 1.0:
+        raise InputError(f"material.crack_band_tolerance = {value!r} must be a number in (0, 1)")
+    if regularization != "crack_band_post_peak":
+        raise InputError(f"material.crack_band_tolerance needs material.regularization = "
+                         f"'crack_band_post_peak' (got {regularization!r})")
+    return float(value)
 
 
 def check_band_switch(value, regularization: str) -> str:
@@ -219,7 +240,8 @@ class PostPeakCrackBand(MaterialWrapper):
     :meth:`state` adds the concrete's under ``"concrete.<name>"``.
     """
 
-    def __init__(self, concrete: GaussPointMaterial, factors=None, tolerance: float = 1e-6, max_iterations: int = 20,
+    def __init__(self, concrete: GaussPointMaterial, factors=None, tolerance: float = BAND_TOLERANCE,
+                 max_iterations: int = 20,
                  max_halvings: int = 4, *, cell_vertices=None, box_length: float | None = None,
                  switch: str = "softening"):
         C = concrete.elastic_tangent
