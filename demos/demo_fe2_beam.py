@@ -20,7 +20,8 @@
 # active / indicator fields, checkpoints), ``elastic_reference/``, ``load_deflection.png``
 # (FE² curve, elastic line, the discrete run's curve if ``--discrete RUN_FOLDER`` names a
 # discrete run folder, e.g. the ``cg`` folder of ``demos/demo_deep_beam.py --beam B10 --models
-# cg``; and the active fraction of RVEs per increment), ``damage_map.png`` (side view of the cells
+# cg``, the curves of other FE² runs named by ``--compare LABEL=RUN_FOLDER``; and the active
+# fraction of RVEs per increment), ``damage_map.png`` (side view of the cells
 # coloured by their RVE's mean facet damage at the last stored increment, read back from the
 # XDMF file) and ``summary.json`` (peak load, deflection at peak, wall time, time per increment,
 # active fractions, elastic slopes, damage-map counts).
@@ -60,12 +61,28 @@ def parse_args(argv=None):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     p.add_argument("--discrete", default=None, metavar="RUN_FOLDER",
                    help="discrete run folder (history.csv with midspan.uz_mm, driven_plates.load_N) to plot")
+    p.add_argument("--compare", action="append", default=[], metavar="LABEL=RUN_FOLDER",
+                   help="another FE² run of the beam (its folder, or the demo outdir holding fe2_<model>/) "
+                        "to plot beside this one, e.g. another regularization; repeatable")
     p.add_argument("--max-steps", type=int, default=None, help="stop the FE² run after this many increments")
     p.add_argument("--restart", action="store_true", help="continue the FE² run from its checkpoint")
     p.add_argument("--skip-elastic", action="store_true", help="no elastic reference run")
     p.add_argument("--quick", action="store_true",
                    help=f"h = {QUICK_ELEMENT_SIZE:g} mm, {QUICK_STEPS} increments to {QUICK_PLATE_MM} mm (elastic range)")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    args.compare = [compare_run(c) for c in args.compare]
+    return args
+
+
+def compare_run(text: str) -> tuple[str, Path]:
+    """``LABEL=RUN_FOLDER`` of ``--compare`` → (label, history.csv), checked before any work."""
+    label, sep, folder = text.partition("=")
+    if not sep or not label or not folder:
+        raise SystemExit(f"--compare {text!r}: expected LABEL=RUN_FOLDER")
+    for f in (Path(folder) / "history.csv", *sorted(Path(folder).glob("fe2_*/history.csv"))):
+        if f.is_file():
+            return label, f
+    raise SystemExit(f"--compare {text!r}: no history.csv in {folder} nor in {folder}/fe2_*/")
 
 
 def config_path(model: str) -> Path:
@@ -120,7 +137,8 @@ def read_discrete(folder: Path):
     raise SystemExit(f"--discrete {folder}: no history.csv there nor in {folder / 'cg'}")
 
 
-def plot(out: Path, fe2: dict, hist: dict, elastic: dict | None, discrete, title: str) -> None:
+def plot(out: Path, fe2: dict, hist: dict, elastic: dict | None, discrete, title: str, label: str = "FE²",
+         others=()) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -129,7 +147,10 @@ def plot(out: Path, fe2: dict, hist: dict, elastic: dict | None, discrete, title
     from hcg_fe2.io.atomic import atomic_path
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11.5, 4.3))
-    ax.plot(np.r_[0, fe2["midspan_mm"]], np.r_[0, fe2["load_N"]] / 1e3, "o-", ms=3, label="FE²")
+    ax.plot(np.r_[0, fe2["midspan_mm"]], np.r_[0, fe2["load_N"]] / 1e3, "o-", ms=3, label=label)
+    for other_label, other in others:
+        ax.plot(np.r_[0, other["midspan_mm"]], np.r_[0, other["load_N"]] / 1e3, "s-", ms=2.5, lw=1.0,
+                label=other_label)
     if elastic is not None:
         ax.plot(np.r_[0, elastic["midspan_mm"]], np.r_[0, elastic["load_N"]] / 1e3, "--", color="0.5",
                 label="FE², homogenized elastic")
@@ -255,11 +276,19 @@ def main(argv=None) -> int:
             "wall_time_s": el_wall, "slope_kN_per_mm": float(elastic["load_N"][0] / elastic["midspan_mm"][0] / 1e3),
             "load_kN": [float(v / 1e3) for v in elastic["load_N"]],
             "fe2_over_elastic_load": [float(a / b) for a, b in zip(fe2["load_N"][:n], elastic["load_N"][:n])]}
+    others = [(lab, curves(read_history(f))) for lab, f in args.compare]
+    if others:
+        summary["compared"] = [
+            {"label": lab, "history": str(f), "peak_load_kN": float(c["load_N"].max() / 1e3),
+             "deflection_at_peak_mm": float(c["midspan_mm"][int(np.argmax(c["load_N"]))]),
+             "final_deflection_mm": float(c["midspan_mm"][-1])} for (lab, f), (_, c) in zip(args.compare, others)]
     if discrete is not None:
         j = int(np.argmax(discrete[1]))
         summary["discrete"] = {"history": str(discrete[2]), "peak_load_kN": float(discrete[1][j] / 1e3),
                                "deflection_at_peak_mm": float(discrete[0][j])}
-    plot(out, fe2, hist, elastic, discrete, f"{layout.name} FE² ({args.model.upper()} RVE, {comm.size} ranks)")
+    reg = cfg["material"].get("regularization", "none")
+    plot(out, fe2, hist, elastic, discrete, f"{layout.name} FE² ({args.model.upper()} RVE, {comm.size} ranks)",
+         f"FE² ({reg})" if cfg["material"].get("model", "rve") == "rve" else "FE²", others)
     # a restart writes its fields to fields_restart<k>.xdmf (k = 1, 2, …): map the latest frame
     # (a restart that ended at once holds the mesh and no frame)
     from hcg_fe2.io.xdmf import xdmf_times

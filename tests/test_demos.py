@@ -179,3 +179,19 @@ def test_demo_quick(name, tmp_path):
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=case.timeout_s)
     assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
     case.check(out)
+
+
+@pytest.mark.parametrize("value, message", [
+    ("results", "--compare 'results': expected LABEL=RUN_FOLDER"),
+    ("other=/nonexistent/run", "--compare 'other=/nonexistent/run': no history.csv in /nonexistent/run nor in "
+                               "/nonexistent/run/fe2_*/"),
+])
+def test_fe2_beam_compare_is_checked_before_any_work(value, message, tmp_path):
+    """A bad ``--compare`` of demo_fe2_beam.py: one line naming it, exit status ≠ 0, nothing written."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, str(ROOT / "demos" / "demo_fe2_beam.py"), "--quick", "--outdir", str(out),
+                           "--compare", value], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert proc.stderr.strip() == message and "Traceback" not in proc.stderr
+    assert not out.exists()
