@@ -178,11 +178,13 @@ def damage_map(fields: Path, png: Path, title: str, field: str = "rve_mean_facet
     Cells whose RVE never activated are grey dots; the others are coloured by the field (the
     weighted mean facet damage of the cell's RVE), drawn in increasing order so that the damaged
     cells lie on top of the undamaged ones behind them (the beam has several cells across its
-    width). Returns the frame's load factor, the number of active cells and of cells above 0.1."""
+    width). With ``regularization = "crack_band_post_peak"`` the cells that switched to the band
+    are circled. Returns the frame's load factor, the number of active cells, of cells above 0.1
+    and of switched cells (None without the band)."""
     import matplotlib.pyplot as plt
 
     from hcg_fe2.io.results import save_figure
-    from hcg_fe2.io.xdmf import read_xdmf_frame
+    from hcg_fe2.io.xdmf import read_xdmf_frame, xdmf_times
 
     frame = read_xdmf_frame(fields, field)
     active = read_xdmf_frame(fields, "active").values[:, 0] > 0.5
@@ -193,6 +195,11 @@ def damage_map(fields: Path, png: Path, title: str, field: str = "rve_mean_facet
     order = np.flatnonzero(active)[np.argsort(d[active])]
     sc = ax.scatter(xc[order, 0], xc[order, 2], c=d[order], s=14, cmap="inferno_r", vmin=0.0,
                     vmax=max(0.1, float(d.max(initial=0.0))))
+    band = None
+    if xdmf_times(fields, "crack_band"):
+        band = read_xdmf_frame(fields, "crack_band").values[:, 0] > 0.5
+        ax.scatter(xc[band, 0], xc[band, 2], s=40, facecolors="none", edgecolors="tab:blue", linewidths=0.8,
+                   label=f"switched to the crack band ({int(band.sum())})")
     fig.colorbar(sc, ax=ax, label="RVE mean facet damage")
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
@@ -201,7 +208,8 @@ def damage_map(fields: Path, png: Path, title: str, field: str = "rve_mean_facet
     ax.legend(loc="upper right", fontsize=8)
     save_figure(fig, png)
     return {"fields": str(fields), "load_factor": frame.time, "active_cells": int(active.sum()),
-            "cells_damage_above_0.1": int(np.sum(d > 0.1)), "max_damage": float(d.max(initial=0.0))}
+            "cells_damage_above_0.1": int(np.sum(d > 0.1)), "max_damage": float(d.max(initial=0.0)),
+            "band_cells": None if band is None else int(band.sum())}
 
 
 def main(argv=None) -> int:
@@ -255,6 +263,7 @@ def main(argv=None) -> int:
         "beam": layout.name, "model": args.model, "config": str(config_path(args.model)), "quick": args.quick,
         "ranks": comm.size, "cells": info["mesh"]["cells"], "element_size_mm": info["mesh"]["element_size_mm"],
         "regions": info["mesh"]["regions"], "completed": s.completed, "steps": s.steps,
+        "regularization": cfg["material"].get("regularization", "none"),
         "final_plate_displacement_mm": float(fe2["plate_mm"][-1]),
         "peak_load_kN": float(fe2["load_N"][k] / 1e3), "deflection_at_peak_mm": float(fe2["midspan_mm"][k]),
         "peak_is_last_increment": bool(k == len(fe2["load_N"]) - 1),

@@ -157,6 +157,7 @@ def check_fe2_beam(out: Path) -> None:
     m = s["damage_map"]
     assert m["load_factor"] == pytest.approx(0.04, abs=1e-12) and m["active_cells"] == 0
     assert m["max_damage"] == 0.0 and (out / "damage_map.png").stat().st_size > 0
+    assert m["band_cells"] == (0 if s["regularization"] == "crack_band_post_peak" else None)
 
 
 CASES = {
