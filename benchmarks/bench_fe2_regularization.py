@@ -46,7 +46,7 @@ per run, H = 12.5, 6.25, 3.125 (and ``--regularizations none``)::
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 30 --delta 0.3 \\
         --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --rtol 1e-2 --material-backtracks 3 \\
         --newton-retry --element-sizes H --regularizations crack_band_post_peak --band-width projected \\
-        --out results/reg_notched_pp_hH
+        --band-switch softening --out results/reg_notched_pp_hH
 
 The same beam with one forward-Euler correction per increment (``--scheme forward_euler``,
 docs/fe2.md "Forward Euler with equilibrium correction"), 120 increments of 2.5 µm (and 240 of
@@ -55,7 +55,7 @@ docs/fe2.md "Forward Euler with equilibrium correction"), 120 increments of 2.5 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 120 --delta 0.3 \\
         --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 --scheme forward_euler \\
         --newton-retry --no-keep-factorization --element-sizes H --regularizations crack_band_post_peak --band-width projected \\
-        --out results/fe_notched_pp_hH
+        --band-switch softening --out results/fe_notched_pp_hH
     (the same with --regularizations none --out results/fe_notched_none_hH)
     .venv/bin/python benchmarks/bench_fe2_regularization.py --merge results/fe_notched_pp_h12.5 \\
         results/fe_notched_pp_h6.25 results/fe_notched_pp_h3.125 results/fe_notched_none_h12.5 \\
@@ -69,7 +69,8 @@ regularization on the two cores, then one plot::
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 25 12.5 \
         --regularizations crack_band --steps 32 --delta 0.08 --out results/reg_tension_cb
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case tension --element-sizes 50 \
-        --regularizations crack_band_post_peak --steps 32 --delta 0.08 --out results/reg_tension_pp_h50
+        --regularizations crack_band_post_peak --band-switch softening --steps 32 --delta 0.08 \
+        --out results/reg_tension_pp_h50
     (the same with 25 and 12.5, one process per mesh)
     .venv/bin/python benchmarks/bench_fe2_regularization.py --merge results/reg_tension_none \
         results/reg_tension_cb results/reg_tension_pp_h50 results/reg_tension_pp_h25 \
@@ -116,7 +117,7 @@ from mpi4py import MPI
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions
 from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
-from hcg_fe2.fe2.regularization import BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
+from hcg_fe2.fe2.regularization import BAND_SWITCH, BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial
 from hcg_fe2.fe2.analytic_materials import RankineDamage
@@ -529,9 +530,10 @@ def main(argv=None):
     ap.add_argument("--band-width", choices=BAND_WIDTHS, default="volume",
                     help="crack_band_post_peak runs: [material] crack_band_width (projected: the cell's width along "
                          "the crack normal); the other regularizations ignore it")
-    ap.add_argument("--band-switch", choices=BAND_SWITCHES, default="softening",
-                    help="crack_band_post_peak runs: [material] crack_band_switch (bifurcation: also switch a cell "
-                         "once its tangent loses ellipticity)")
+    ap.add_argument("--band-switch", choices=BAND_SWITCHES, default=BAND_SWITCH,
+                    help="crack_band_post_peak runs: [material] crack_band_switch (bifurcation, the default: also "
+                         "switch a cell once its tangent loses ellipticity; softening: at Δσ:Δε < 0 only, the "
+                         "default before 2026-12-21, which the studies recorded without this option used)")
     ap.add_argument("--max-cuts", type=int, default=6,
                     help="[material.rve.solver] max_cuts: bisections of an RVE increment (the strain concentration at "
                          "the notch corners drives its RVEs far past their peak in one increment)")

@@ -194,7 +194,7 @@ def test_config_builds_the_post_peak_band_over_the_adaptive_rves():
                                                    "crack_band_width": "projected"}})
     with pytest.raises(InputError, match="material.crack_band_width = 'edge' is unknown; allowed: volume, projected"):
         resolve_config(config={**cfg, "material": {**cfg["material"], "crack_band_width": "edge"}})
-    assert m.switch == mp.switch == "softening"                                  # the default
+    assert m.switch == mp.switch == "bifurcation"                                # the default
     bif = build_material_factory(resolve_config(config={**cfg, "material": {**cfg["material"],
                                                                          "crack_band_switch": "bifurcation"}}), mm)
     assert bif(gi.size, gi).switch == "bifurcation"
@@ -272,10 +272,11 @@ def _work(eps, sig):
     return np.cumsum(np.einsum("ni,ni->n", 0.5 * (s[1:] + s[:-1]), np.diff(e, axis=0)))
 
 
-def test_post_peak_band_keeps_the_pre_peak_and_scales_the_inelastic_strain():
+@pytest.mark.parametrize("switch", ["softening", "bifurcation"])
+def test_post_peak_band_keeps_the_pre_peak_and_scales_the_inelastic_strain(switch):
     amps = np.linspace(0.0, 4e-3, 401)[1:]
     ref_eps, ref_sig = _drive(ExpSoftening(1), amps)
-    m = PostPeakCrackBand(ExpSoftening(1), [3.0], tolerance=1e-11)
+    m = PostPeakCrackBand(ExpSoftening(1), [3.0], tolerance=1e-11, switch=switch)
     eps, sig = [], []
     switched = None
     for j, a in enumerate(amps):
@@ -292,8 +293,10 @@ def test_post_peak_band_keeps_the_pre_peak_and_scales_the_inelastic_strain():
             assert np.abs(st["Strain"][0] - st["band_strain"][0] - rhs).max() <= 1e-10 * np.abs(st["Strain"][0]).max()
     sig = np.array(sig)
     k = int(np.argmax(ref_sig[:, 0]))
-    # the switch is the first increment whose stress falls, and until then the response is the inner's
-    assert switched == k + 1
+    # the softening switch is the first increment whose stress falls; the bifurcation switch the
+    # increment before, the peak increment, which ends on the falling branch (its tangent is
+    # negative: no longer elliptic); until then the response is the inner's
+    assert switched == (k + 1 if switch == "softening" else k)
     assert np.array_equal(sig[:switched + 1], ref_sig[:switched + 1])
     assert sig[:, 0].max() == ref_sig[:, 0].max()
     assert np.all(sig[switched + 1:, 0] > ref_sig[switched + 1:, 0])      # more ductile in strain

@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["REGULARIZATIONS", "BAND_WIDTHS", "BAND_SWITCHES", "cell_sizes", "projected_widths", "crack_normals",
            "length_scale_factors", "max_cell_size", "check_scaled_length", "check_regularization",
-           "check_band_width", "check_band_switch", "check_band_tolerance", "BAND_TOLERANCE",
+           "check_band_width", "check_band_switch", "check_band_tolerance", "BAND_SWITCH", "BAND_TOLERANCE",
            "PostPeakCrackBand"]
 
 #: Values of ``[material] regularization``.
@@ -54,6 +54,9 @@ BAND_WIDTHS = ("volume", "projected")
 #: Values of ``[material] crack_band_switch`` (``"crack_band_post_peak"``): a cell switches at its
 #: first softening increment (Δσ:Δε < 0), or also once its tangent loses ellipticity (Rice 1976).
 BAND_SWITCHES = ("softening", "bifurcation")
+#: Default of ``[material] crack_band_switch``: the softening switch misses cells whose stress
+#: rotates past their peak (docs/fe2.md, "Post-peak crack band").
+BAND_SWITCH = "bifurcation"
 #: Default of ``[material] crack_band_tolerance``: relative residual of the band's local Newton.
 BAND_TOLERANCE = 1e-6
 
@@ -110,10 +113,13 @@ def check_band_tolerance(value, regularization: str) -> float:
 
 
 def check_band_switch(value, regularization: str) -> str:
-    """The ``[material] crack_band_switch`` value, checked against the regularization (InputError)."""
+    """The ``[material] crack_band_switch`` value (None: not given, BAND_SWITCH), checked against
+    the regularization (InputError)."""
+    if value is None:
+        return BAND_SWITCH
     if value not in BAND_SWITCHES:
         raise InputError(f"material.crack_band_switch = {value!r} is unknown; allowed: {', '.join(BAND_SWITCHES)}")
-    if value != "softening" and regularization != "crack_band_post_peak":
+    if regularization != "crack_band_post_peak":
         raise InputError(f"material.crack_band_switch = {value!r} needs material.regularization = "
                          f"'crack_band_post_peak' (got {regularization!r})")
     return str(value)
@@ -243,7 +249,7 @@ class PostPeakCrackBand(MaterialWrapper):
     def __init__(self, concrete: GaussPointMaterial, factors=None, tolerance: float = BAND_TOLERANCE,
                  max_iterations: int = 20,
                  max_halvings: int = 4, *, cell_vertices=None, box_length: float | None = None,
-                 switch: str = "softening"):
+                 switch: str = BAND_SWITCH):
         C = concrete.elastic_tangent
         if C is None:
             raise InputError("regularization 'crack_band_post_peak' needs a material with an elastic tangent")

@@ -231,7 +231,7 @@ def _validate(cfg: dict) -> None:
     if reg != "none" and model != "rve":
         raise InputError(f"material.regularization = {reg!r} needs material.model = 'rve' (got {model!r})")
     check_band_width(mat.get("crack_band_width", "volume"), reg)
-    check_band_switch(mat.get("crack_band_switch", "softening"), reg)
+    check_band_switch(mat.get("crack_band_switch"), reg)
     check_band_tolerance(mat.get("crack_band_tolerance"), reg)
     thr = mat.get("threshold", 0.8)
     if not isinstance(thr, (int, float)) or not thr > 0:
@@ -285,7 +285,7 @@ def build_material_factory(cfg: dict, macro_mesh=None):
     if macro_mesh is None:
         raise ValueError(f"build_material_factory: material.regularization = {reg!r} needs the macro mesh")
     vertices = owned_cell_vertices(macro_mesh)
-    switch = check_band_switch(mat.get("crack_band_switch", "softening"), reg)
+    switch = check_band_switch(mat.get("crack_band_switch"), reg)
     tol = check_band_tolerance(mat.get("crack_band_tolerance"), reg)
     if check_band_width(mat.get("crack_band_width", "volume"), reg) == "projected":
         return lambda n, gi: PostPeakCrackBand(make_rve_material(spec, n, gi, thr), cell_vertices=vertices,
