@@ -80,7 +80,8 @@ The continuum reference of docs/fe2.md ("A local continuum reference"): ``--conc
 rankine_damage`` replaces the RVEs by :class:`~hcg_fe2.fe2.analytic_materials.RankineDamage`
 with the uniaxial tension curve of the same RVE (computed first, 9 s; ``--rankine-prepeak
 linear`` keeps only its falling branch), so the macro mesh and the crack band can be studied in
-minutes; ``--band-switch bifurcation`` switches cells at the loss of ellipticity too; ``--aligned``
+minutes; ``--band-switch softening`` switches cells only at Δσ:Δε < 0 (the default, bifurcation,
+also at the loss of ellipticity); ``--aligned``
 meshes the ligament as a column of cells. Each run prints the crack area of its switched cells
 (Σ V s/L near mid-span: the ligament area if the band is one cell wide) and, for the continuum,
 the cells that softened without switching::

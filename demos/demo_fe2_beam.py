@@ -259,11 +259,12 @@ def main(argv=None) -> int:
     slope = float(fe2["load_N"][0] / fe2["midspan_mm"][0])
     steps_time = np.diff(np.r_[0.0, hist["wall_time_s"]])
     info = json.loads((out / name / "run.json").read_text())
+    reg = cfg["material"].get("regularization", "none")
     summary = {
         "beam": layout.name, "model": args.model, "config": str(config_path(args.model)), "quick": args.quick,
         "ranks": comm.size, "cells": info["mesh"]["cells"], "element_size_mm": info["mesh"]["element_size_mm"],
         "regions": info["mesh"]["regions"], "completed": s.completed, "steps": s.steps,
-        "regularization": cfg["material"].get("regularization", "none"),
+        "regularization": reg,
         "final_plate_displacement_mm": float(fe2["plate_mm"][-1]),
         "peak_load_kN": float(fe2["load_N"][k] / 1e3), "deflection_at_peak_mm": float(fe2["midspan_mm"][k]),
         "peak_is_last_increment": bool(k == len(fe2["load_N"]) - 1),
@@ -295,7 +296,6 @@ def main(argv=None) -> int:
         j = int(np.argmax(discrete[1]))
         summary["discrete"] = {"history": str(discrete[2]), "peak_load_kN": float(discrete[1][j] / 1e3),
                                "deflection_at_peak_mm": float(discrete[0][j])}
-    reg = cfg["material"].get("regularization", "none")
     plot(out, fe2, hist, elastic, discrete, f"{layout.name} FE² ({args.model.upper()} RVE, {comm.size} ranks)",
          f"FE² ({reg})" if cfg["material"].get("model", "rve") == "rve" else "FE²", others)
     # a restart writes its fields to fields_restart<k>.xdmf (k = 1, 2, …): map the latest frame

@@ -238,7 +238,8 @@ class PostPeakCrackBand(MaterialWrapper):
             macro iterate is then treated as a material failure).
         max_halvings: halvings of a local correction that raised the point's residual (the RVE
             response is piecewise smooth: facets switch between loading and unloading).
-        switch: ``"softening"`` (Δσ:Δε < 0) or ``"bifurcation"`` (that, or loss of ellipticity).
+        switch: ``"bifurcation"`` (the default: Δσ:Δε < 0 or loss of ellipticity) or
+            ``"softening"`` (Δσ:Δε < 0 only).
 
     State (committed, named): ``band`` (bool, switched), ``band_factor`` s (fixed, or set at the
     switch), ``band_strain`` ε_p, ``band_rve_strain`` e_p, ``band_stress`` σ_p, ``rve_strain`` e and
@@ -247,9 +248,8 @@ class PostPeakCrackBand(MaterialWrapper):
     """
 
     def __init__(self, concrete: GaussPointMaterial, factors=None, tolerance: float = BAND_TOLERANCE,
-                 max_iterations: int = 20,
-                 max_halvings: int = 4, *, cell_vertices=None, box_length: float | None = None,
-                 switch: str = BAND_SWITCH):
+                 max_iterations: int = 20, max_halvings: int = 4, *, cell_vertices=None,
+                 box_length: float | None = None, switch: str = BAND_SWITCH):
         C = concrete.elastic_tangent
         if C is None:
             raise InputError("regularization 'crack_band_post_peak' needs a material with an elastic tangent")

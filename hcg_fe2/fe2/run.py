@@ -293,7 +293,7 @@ def build_material_factory(cfg: dict, macro_mesh=None):
     factors = length_scale_factors(reg, spec.box_length, cell_sizes(vertices))
     if reg == "crack_band_post_peak":
         return lambda n, gi: PostPeakCrackBand(make_rve_material(spec, n, gi, thr), factors, switch=switch,
-                                                       tolerance=tol)
+                                               tolerance=tol)
     return lambda n, gi: make_rve_material(spec, n, gi, thr, factors)
 
 
