@@ -566,6 +566,68 @@ def test_runner_outputs_and_restart(tmp_path):
         assert np.allclose(g[key], h[key], rtol=0, atol=1e-10 * np.abs(h[key]).max()), key
 
 
+def _one_cutback(monkeypatch):
+    """Make the first attempt of the increment 1/6 → 2/6 fail (one cut-back: the nominal
+    increment becomes the two converged sub-increments 1/6 → 3/12 → 4/12, and the carried
+    increment 1/12 grows back to 1/6 in the next one: 5/12, 6/12)."""
+    import dataclasses
+
+    from hcg_fe2.fe2 import newton as newton_module
+
+    real, last = newton_module.newton_solve, {"lam": 0.0}
+
+    def solve(problem, options):
+        res = real(problem, options)
+        if abs(last["lam"] - 1 / 6) < 1e-12 and abs(problem.load_factor - 2 / 6) < 1e-12:
+            return dataclasses.replace(res, converged=False, reason="injected failure")
+        if res.converged:
+            last["lam"] = problem.load_factor
+        return res
+
+    monkeypatch.setattr(newton_module, "newton_solve", solve)
+
+
+@pytest.mark.parametrize("how", ["max_steps", "stop_file"])
+def test_runner_stops_inside_a_cut_back_increment_and_restarts_exactly(tmp_path, monkeypatch, how):
+    """A stop between the converged sub-increments of a cut-back increment ends the run there,
+    not at the end of the nominal increment; the restart finishes that increment at its
+    nominal end and follows the uninterrupted path to round-off (load factors, forces)."""
+    from hcg_fe2.fe2.run import read_history, run
+    from hcg_fe2.io.lifecycle import STOP_FILE
+
+    _one_cutback(monkeypatch)
+    full = run(copy.deepcopy(_cfg(0, 1)), tmp_path / "full", COMM)
+    h = read_history(tmp_path / "full" / "history.csv")
+    assert full.completed and np.allclose(h["load_factor"], [2 / 12, 3 / 12, 4 / 12, 5 / 12, 6 / 12, 8 / 12, 10 / 12, 1.0],
+                                          rtol=0, atol=1e-12)
+    _one_cutback(monkeypatch)
+    if how == "max_steps":
+        part = run(copy.deepcopy(_cfg(0, 1)), tmp_path / "rs", COMM, max_steps=2)
+    else:   # the file is there from the start: the first look is after sub-increment 1/6 → 3/12
+        from hcg_fe2.fe2 import run as run_module
+
+        real_advance = run_module.FE2Run.advance
+
+        def advance(self):
+            if self.steps_done == 1:
+                (tmp_path / "rs").mkdir(exist_ok=True)
+                (tmp_path / "rs" / STOP_FILE).write_text("")
+            return real_advance(self)
+
+        monkeypatch.setattr(run_module.FE2Run, "advance", advance)
+        part = run(copy.deepcopy(_cfg(0, 1)), tmp_path / "rs", COMM)
+        monkeypatch.setattr(run_module.FE2Run, "advance", real_advance)
+        assert not (tmp_path / "rs" / STOP_FILE).exists()
+    assert not part.completed and part.steps == 2
+    info = json.loads((tmp_path / "rs" / "run.json").read_text())
+    assert np.isclose(info["load_factor"], 3 / 12, rtol=0, atol=1e-12)
+    rest = run(copy.deepcopy(_cfg(0, 1)), tmp_path / "rs", COMM, restart=True)
+    assert rest.completed and rest.steps == 8
+    g = read_history(tmp_path / "rs" / "history.csv")
+    for key in ("load_factor", "top.Fz_N", "bottom.Fz_N", "top.uz_mm"):
+        assert np.allclose(g[key], h[key], rtol=0, atol=1e-10 * np.abs(h[key]).max()), key
+
+
 def test_runner_rejects_bad_configs():
     from hcg_fe2.fe2.run import resolve_config
 

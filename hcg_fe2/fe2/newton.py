@@ -27,6 +27,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -326,12 +327,17 @@ class IncrementalSolver:
     def _evaluations(self) -> int:
         return int(self.problem.comm.allreduce(int(self.problem.material.evaluations.sum())))
 
-    def advance_to(self, target: float, nominal_increment: float | None = None) -> list:
+    def advance_to(self, target: float, nominal_increment: float | None = None,
+                   interrupt: Callable[[], bool] | None = None) -> list:
         """Advance the committed load factor to ``target`` (collective).
 
         Args:
             target: load factor to reach.
             nominal_increment: largest increment (default: target − current).
+            interrupt: asked (collectively) after every converged increment that leaves
+                ``target`` unreached; True returns at once, with the committed state and the
+                carried increment as they are, so that a later call with the same ``target``
+                continues the same path.
 
         Returns:
             The :class:`StepRecord` of every converged increment on the way.
@@ -386,11 +392,14 @@ class IncrementalSolver:
                              attempts=attempts, residuals=res.residuals, rates=res.rates,
                              active_fraction=self._active_fraction(), wall_time=time.perf_counter() - t0,
                              evaluations=self._evaluations() - ev0, failures=failures)
+            if attempts == 1 and res.iterations <= self.steps.easy_iterations and not capped:
+                inc = min(nominal, inc * self.steps.grow_factor)
+            self.increment = inc          # before on_step: a checkpoint taken there holds it
             self.records.append(rec)
             out.append(rec)
             if self.on_step is not None:
                 self.on_step(rec)
-            if attempts == 1 and res.iterations <= self.steps.easy_iterations and not capped:
-                inc = min(nominal, inc * self.steps.grow_factor)
-            self.increment = inc
+            if interrupt is not None and sign * (target - self.load_factor) > 1e-14 * max(abs(target), 1.0) \
+                    and interrupt():
+                break
         return out

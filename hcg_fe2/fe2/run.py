@@ -354,6 +354,8 @@ class FE2Run:
                                "supports on the specimen, displacements = mean over the surface nodes")
         self.lifecycle: RunLifecycle | None = None
         self.segment = 0
+        #: End of the nominal increment in progress (None between nominal increments).
+        self.pending_target: float | None = None
         self._xdmf = None
         self._t_start = time.perf_counter()
         self._elapsed0 = 0.0
@@ -449,19 +451,31 @@ class FE2Run:
 
     def advance(self) -> str | None:
         """One nominal increment towards the current segment's target (cut-backs inside, so
-        progress is regular); the reason when it cannot converge."""
+        progress is regular); the reason when it cannot converge.
+
+        With a lifecycle, a stop (``STOP`` file, ``--max-steps``) is also looked for after each
+        converged cut-back sub-increment. The end of the nominal increment then in progress
+        is kept (:attr:`pending_target`, checkpointed), so a restart continues the same path."""
         s = self.solver
         target = self.path[self.segment]
         start = 0.0 if self.segment == 0 else self.path[self.segment - 1]
         nominal = abs(target - start) / self.steps_per_segment
-        nxt = s.load_factor + np.sign(target - s.load_factor) * min(nominal, abs(target - s.load_factor))
+        if self.pending_target is None:
+            nxt = s.load_factor + np.sign(target - s.load_factor) * min(nominal, abs(target - s.load_factor))
+            self.pending_target = float(nxt) if abs(target - nxt) > 1e-12 * max(1.0, abs(target)) else target
+        interrupt = None if self.lifecycle is None else (lambda: self.lifecycle.interrupt_requested(self.steps_done))
         try:
-            s.advance_to(float(nxt) if abs(target - nxt) > 1e-12 * max(1.0, abs(target)) else target,
-                         nominal_increment=nominal)
+            s.advance_to(self.pending_target, nominal_increment=nominal, interrupt=interrupt)
         except ConvergenceError as err:
             self.stopped = str(err)
             return self.stopped
+        if self._pending_reached():
+            self.pending_target = None
         return None
+
+    def _pending_reached(self) -> bool:
+        p = self.pending_target
+        return p is None or abs(p - self.solver.load_factor) <= 1e-14 * max(1.0, abs(p))
 
     # ------------------------------------------------------------------ plot, json
     def plot(self) -> None:
@@ -542,7 +556,8 @@ class FE2Run:
         points = self.comm.gather((p.global_index, p.material.checkpoint_points()), root=0)
         manifest = {"load_factor": s.load_factor, "increment": s.increment, "segment": self.segment,
                     "elapsed_s": self._elapsed0 + time.perf_counter() - self._t_start,
-                    "attempts": s.total_attempts, "cutbacks": s.total_cutbacks, "cells": self.macro_mesh.n_cells}
+                    "attempts": s.total_attempts, "cutbacks": s.total_cutbacks, "cells": self.macro_mesh.n_cells,
+                    "pending_target": None if self._pending_reached() else self.pending_target}
         if self.comm.rank != 0:
             return None, manifest
         ids = np.concatenate([a for a, _ in nodes])
@@ -580,6 +595,8 @@ class FE2Run:
                                 rates=[], active_fraction=float("nan"), wall_time=0.0, evaluations=0)
                      for r in self.rows]
         self.segment = int(manifest["segment"])
+        pending = manifest.get("pending_target")   # absent in checkpoints written before it was kept
+        self.pending_target = None if pending is None else float(pending)
         self._elapsed0 = float(manifest["elapsed_s"])
         self._wall_prev = self._elapsed0
         p.set_load(s.load_factor)

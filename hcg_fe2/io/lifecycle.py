@@ -345,6 +345,7 @@ class RunLifecycle:
         self.kind = kind or command
         self.progress = progress
         self.t_start = time.perf_counter()
+        self._max_steps, self._interruption = None, None   # set by run()
         if self.root:
             self.outdir.mkdir(parents=True, exist_ok=True)
         self.barrier()
@@ -459,8 +460,8 @@ class RunLifecycle:
 
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
         stepper is finished, ``max_steps`` steps are done in total, a file :data:`STOP_FILE` is
-        found in ``outdir`` after a step with a progress line due (it is removed), or a step
-        fails; the history is then written and, with ``checkpoint_every`` and
+        found in ``outdir`` after a step with a progress line due (it is removed; a stepper may
+        look sooner, inside its step, with :meth:`interrupt_requested`), or a step fails; the history is then written and, with ``checkpoint_every`` and
         ``checkpoint_at_end``, a last checkpoint saved.
         """
         check_max_steps(max_steps)
@@ -476,14 +477,11 @@ class RunLifecycle:
             self.progress.restart(stepper.steps_done, fraction)
         self._last_checkpoint = stepper.steps_done if restart else None
         self._stepper = stepper
+        self._max_steps, self._interruption = max_steps, None
         status, reason = "completed", ""
         while not stepper.finished():
-            if max_steps is not None and stepper.steps_done >= max_steps:
-                status, reason = "interrupted", f"--max-steps {max_steps} reached"
-                break
-            if self._stop_due(stepper.steps_done) and self._stop_requested():
-                status, reason = "interrupted", f"stop file {self.outdir / STOP_FILE} found"
-                log.warning("stopping after step %d: %s (removed)", stepper.steps_done, reason)
+            if self._interrupted(stepper.steps_done, look=self._stop_due(stepper.steps_done)):
+                status, reason = "interrupted", self._interruption
                 break
             failure = stepper.advance()
             if failure:
@@ -494,6 +492,24 @@ class RunLifecycle:
         if self.checkpoint_every and self.checkpoint_at_end and self._last_checkpoint != stepper.steps_done:
             self.save_checkpoint(stepper)
         return RunOutcome(status, reason, int(stepper.steps_done))
+
+    def interrupt_requested(self, steps_done: int) -> bool:
+        """Whether :meth:`run` is to stop now, asked by a stepper inside a step made of several
+        steps (an FE² increment cut back into converged sub-increments; collective): True when
+        ``max_steps`` steps are done or the stop file is there. The stepper then returns from
+        ``advance()`` with its state consistent for a checkpoint and a restart, and the loop
+        ends as if the stop had been seen between steps."""
+        return self._interrupted(steps_done, look=True)
+
+    def _interrupted(self, k: int, look: bool) -> bool:
+        """The stop test after step k (``look``: test for the stop file too); sticky."""
+        if self._interruption is None:
+            if self._max_steps is not None and k >= self._max_steps:
+                self._interruption = f"--max-steps {self._max_steps} reached"
+            elif look and self._stop_requested():
+                self._interruption = f"stop file {self.outdir / STOP_FILE} found"
+                log.warning("stopping after step %d: %s (removed)", k, self._interruption)
+        return self._interruption is not None
 
     def _stop_due(self, k: int) -> bool:
         """Look for the stop file before step k + 1 when a progress line is due at k (every
