@@ -461,8 +461,9 @@ class RunLifecycle:
         With ``restart`` the state is read from the checkpoint first. The loop ends when the
         stepper is finished, ``max_steps`` steps are done in total, a file :data:`STOP_FILE` is
         found in ``outdir`` after a step with a progress line due (it is removed; a stepper may
-        look sooner, inside its step, with :meth:`interrupt_requested`), or a step fails; the history is then written and, with ``checkpoint_every`` and
-        ``checkpoint_at_end``, a last checkpoint saved.
+        look sooner, inside its step, with :meth:`interrupt_requested`), or a step fails; the
+        history is then written and, with ``checkpoint_every`` and ``checkpoint_at_end``, a
+        last checkpoint saved.
         """
         check_max_steps(max_steps)
         if self.history is None:
