@@ -57,12 +57,10 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float) -> dict:
     import demo_fe2_prism as demo
     from hcg_fe2.discrete.run import read_history, resolve_config, run
 
-    cfg = demo.discrete_config("compression", seed)
-    size = [scale * s for s in demo.SIZE]
-    cfg["specimen"]["generate"]["size"] = size
-    cfg["sets"]["top"]["value"] = size[2]
+    cfg = demo.discrete_config("compression", seed, scale=scale)
+    size = cfg["specimen"]["generate"]["size"]
     top = next(b for b in cfg["bc"] if b["set"] == "top")
-    top["uz"]["velocity"] *= scale / factor               # same strain, duration × factor
+    top["uz"]["velocity"] /= factor               # same strain, duration × factor
     top["uz"]["ramp_time"] *= factor
     cfg["solver"]["duration"] *= factor
     cfg["output"]["every"] = int(100 * factor * scale)

@@ -22,6 +22,12 @@
 # compression"). The two FE² curves show where FE² and discrete can be compared (up to ~1.5e-3,
 # within 4 %) and where they cannot.
 #
+# The discrete prism has a size effect of its own: at 3e-3 a prism 2× larger in every dimension
+# (same mix and strain rate) gives 59.74 MPa and one 3× larger 58.62 MPa, against 67.88 MPa for
+# 50 × 50 × 100 mm, whose nodes lie 73 % on its surface. FE²'s periodic RVE has no surface, so
+# its like-for-like reference is the large-prism limit: ``--discrete-scale 2`` runs the discrete
+# prisms at twice the size (about 8× the cost; curves in strain and nominal stress).
+#
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25, discrete_tension,
 # discrete_compression}/ (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and
@@ -53,27 +59,34 @@ CASES = {"tension": {"u_max": 0.03, "duration": 0.02},
 QUICK_FRACTION = 0.5
 #: --quick: mass scaling of the discrete run (its kinetic energy stays small at this rate).
 QUICK_MASS_SCALING = 100.0
+#: --discrete-scale: allowed size factors of the discrete prism (4: about 10 000 particles).
+DISCRETE_SCALE_RANGE = (1.0, 4.0)
 
 
-def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0) -> dict:
+def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0,
+                    scale: float = 1.0) -> dict:
     """Discrete LDPM prism test with fixed ends matching the FE² config (velocity ramp).
 
     ``fraction`` < 1 stops the run at that fraction of the top displacement, at the same rate.
+    ``scale`` multiplies every dimension of the prism, at the same strain rate and strain path
+    (the top velocity × ``scale``): the same mix in a larger prism, with a smaller share of its
+    nodes on the surface.
     """
     c = CASES[case]
+    size = [scale * d for d in SIZE]
     ramp = 0.1 * c["duration"]
-    velocity = c["u_max"] / (c["duration"] - ramp / 2)
+    velocity = scale * c["u_max"] / (c["duration"] - ramp / 2)
     duration = ramp / 2 + fraction * (c["duration"] - ramp / 2)
     fixed = {k: 0.0 for k in ("ux", "uy", "uz", "rx", "ry", "rz")}
     top = dict(fixed)
     top["uz"] = {"type": "velocity_ramp", "velocity": velocity, "ramp_time": ramp}
-    return {"title": f"discrete LDPM prism 50x50x100, {case}",
-            "specimen": {"generate": {"mix": "benchmark", "shape": "prism", "size": list(SIZE), "seed": seed}},
+    return {"title": f"discrete LDPM prism {'x'.join(f'{d:g}' for d in size)}, {case}",
+            "specimen": {"generate": {"mix": "benchmark", "shape": "prism", "size": size, "seed": seed}},
             "material": {"preset": "A"},
             "solver": {"duration": duration, "time_step_factor": 0.9, "mass_scaling": mass_scaling},
-            "sets": {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": SIZE[2]}},
+            "sets": {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": size[2]}},
             "bc": [{"set": "bottom", **fixed}, {"set": "top", **top}],
-            "output": {"every": 100, "progress_every": 0, "fields_every": 0}}
+            "output": {"every": int(round(100 * scale)), "progress_every": 0, "fields_every": 0}}
 
 
 def main(argv=None):
@@ -85,10 +98,16 @@ def main(argv=None):
     p.add_argument("--compression-meshes", type=int, default=2,
                    help="compression: FE² on this many meshes h, h/2, ... (1: the mesh h only)")
     p.add_argument("--skip-discrete", action="store_true")
+    p.add_argument("--discrete-scale", type=float, default=1.0, metavar="S",
+                   help=f"discrete prisms S times larger in every dimension, same strain rate "
+                        f"({DISCRETE_SCALE_RANGE[0]:g} ≤ S ≤ {DISCRETE_SCALE_RANGE[1]:g}; cost about S³)")
     p.add_argument("--seed", type=int, default=0, help="seed of the RVE and of the discrete specimen")
     p.add_argument("--quick", action="store_true",
                    help=f"tension only, 2 increments to {QUICK_FRACTION} of the displacement")
     args = p.parse_args(argv)
+    lo, hi = DISCRETE_SCALE_RANGE
+    if not lo <= args.discrete_scale <= hi:   # (also refuses NaN)
+        raise SystemExit(f"--discrete-scale {args.discrete_scale:g}: must be in [{lo:g}, {hi:g}]")
     fraction = QUICK_FRACTION if args.quick else 1.0
     if args.quick:
         args.cases, args.steps = ["tension"], 2
@@ -126,7 +145,8 @@ def main(argv=None):
                                           "wall_s": comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)})
         if not args.skip_discrete:
             dcfg = resolve_discrete(config=discrete_config(case, args.seed, fraction,
-                                                           QUICK_MASS_SCALING if args.quick else 1.0))
+                                                           QUICK_MASS_SCALING if args.quick else 1.0,
+                                                           scale=args.discrete_scale))
             comm.barrier()
             t0 = time.perf_counter()
             d = run_discrete(dcfg, out / f"discrete_{case}", comm)
@@ -161,14 +181,16 @@ def main(argv=None):
                                        "fine_MPa": float(s)} for e, s in zip(e2[1:], s2[1:])]
         if "discrete_wall_s" in res:
             g = read_discrete(out / f"discrete_{case}" / "history.csv")
-            e_d = sign * g["top.uz_mm"] / SIZE[2]
-            s_d = sign * g["top.Fz_N"] / AREA
-            ax.plot(1e3 * e_d, s_d, "-", label=f"discrete LDPM ({res['discrete_wall_s']:.0f} s)")
+            k = args.discrete_scale
+            e_d = sign * g["top.uz_mm"] / (k * SIZE[2])
+            s_d = sign * g["top.Fz_N"] / (k * k * AREA)
+            what = "discrete LDPM" if k == 1.0 else f"discrete LDPM, {'×'.join(f'{k * d:g}' for d in SIZE)} mm"
+            ax.plot(1e3 * e_d, s_d, "-", label=f"{what} ({res['discrete_wall_s']:.0f} s)")
             res["discrete_peak_MPa"] = float(s_d.max())
             res["discrete_at_end_MPa"] = float(s_d[-1])
             res["wall_time_ratio_fe2_over_discrete"] = res["fe2_wall_s"] / res["discrete_wall_s"]
-        ax.set_xlabel("strain |u|/100 [‰]")
-        ax.set_ylabel("nominal stress |F|/2500 [MPa]")
+        ax.set_xlabel("strain |u|/height [‰]")
+        ax.set_ylabel("nominal stress |F|/area [MPa]")
         ax.set_title(f"prism 50×50×100, {case} ({comm.size} ranks)")
         ax.grid(alpha=0.3)
         ax.legend()
@@ -182,7 +204,8 @@ def main(argv=None):
 
     atomic_write_text(out / "summary.json", json.dumps(
         {**results, "parameters": {"element_size_mm": args.element_size, "steps": args.steps, "seed": args.seed,
-                                   "ranks": comm.size, "quick": args.quick, "load_fraction": fraction},
+                                   "ranks": comm.size, "quick": args.quick, "load_fraction": fraction,
+                                   "discrete_scale": args.discrete_scale},
          "versions": versions()}, indent=2))
     for case, res in results.items():
         line = f"{case}: FE² {res['fe2_wall_s']:.1f} s, peak {res['fe2_peak_MPa']:.2f} MPa"

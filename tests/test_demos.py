@@ -182,17 +182,19 @@ def test_demo_quick(name, tmp_path):
     case.check(out)
 
 
-@pytest.mark.parametrize("value, message", [
-    ("results", "--compare 'results': expected LABEL=RUN_FOLDER"),
-    ("other=/nonexistent/run", "--compare 'other=/nonexistent/run': no history.csv in /nonexistent/run nor in "
-                               "/nonexistent/run/fe2_*/"),
+@pytest.mark.parametrize("script, option, message", [
+    ("demo_fe2_beam.py", ["--compare", "results"], "--compare 'results': expected LABEL=RUN_FOLDER"),
+    ("demo_fe2_beam.py", ["--compare", "other=/nonexistent/run"],
+     "--compare 'other=/nonexistent/run': no history.csv in /nonexistent/run nor in /nonexistent/run/fe2_*/"),
+    ("demo_fe2_prism.py", ["--discrete-scale", "0.5"], "--discrete-scale 0.5: must be in [1, 4]"),
+    ("demo_fe2_prism.py", ["--discrete-scale", "nan"], "--discrete-scale nan: must be in [1, 4]"),
 ])
-def test_fe2_beam_compare_is_checked_before_any_work(value, message, tmp_path):
-    """A bad ``--compare`` of demo_fe2_beam.py: one line naming it, exit status ≠ 0, nothing written."""
+def test_bad_demo_option_is_refused_before_any_work(script, option, message, tmp_path):
+    """A bad option value of a demo: one line naming it, exit status ≠ 0, nothing written."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, str(ROOT / "demos" / "demo_fe2_beam.py"), "--quick", "--outdir", str(out),
-                           "--compare", value], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, str(ROOT / "demos" / script), "--quick", "--outdir", str(out), *option],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0
     assert proc.stderr.strip() == message and "Traceback" not in proc.stderr
     assert not out.exists()
