@@ -26,7 +26,7 @@
 # (same mix and strain rate) gives 59.74 MPa and one 3× larger 58.62 MPa, against 67.88 MPa for
 # 50 × 50 × 100 mm, whose nodes lie 73 % on its surface. FE²'s periodic RVE has no surface, so
 # its like-for-like reference is the large-prism limit: ``--discrete-scale 2`` runs the discrete
-# prisms at twice the size (about 8× the cost; curves in strain and nominal stress).
+# prisms at twice the size (about 6× the cost, measured; curves in strain and nominal stress).
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25, discrete_tension,
