@@ -603,7 +603,7 @@ def test_runner_stops_inside_a_cut_back_increment_and_restarts_exactly(tmp_path,
     _one_cutback(monkeypatch)
     if how == "max_steps":
         part = run(copy.deepcopy(_cfg(0, 1)), tmp_path / "rs", COMM, max_steps=2)
-    else:   # the file is there from the start: the first look is after sub-increment 1/6 → 3/12
+    else:   # the file appears as the second nominal increment starts: the first look is inside it, after 3/12
         from hcg_fe2.fe2 import run as run_module
 
         real_advance = run_module.FE2Run.advance
