@@ -151,6 +151,7 @@ def main(argv=None):
             t0 = time.perf_counter()
             d = run_discrete(dcfg, out / f"discrete_{case}", comm)
             res["discrete_wall_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+            res["discrete_size_mm"] = [float(d) for d in dcfg["specimen"]["generate"]["size"]]
             res["discrete_steps"] = d.steps
         results[case] = res
     if comm.rank != 0:
@@ -181,10 +182,10 @@ def main(argv=None):
                                        "fine_MPa": float(s)} for e, s in zip(e2[1:], s2[1:])]
         if "discrete_wall_s" in res:
             g = read_discrete(out / f"discrete_{case}" / "history.csv")
-            k = args.discrete_scale
-            e_d = sign * g["top.uz_mm"] / (k * SIZE[2])
-            s_d = sign * g["top.Fz_N"] / (k * k * AREA)
-            what = "discrete LDPM" if k == 1.0 else f"discrete LDPM, {'×'.join(f'{k * d:g}' for d in SIZE)} mm"
+            a, b, c = res["discrete_size_mm"]
+            e_d = sign * g["top.uz_mm"] / c
+            s_d = sign * g["top.Fz_N"] / (a * b)
+            what = "discrete LDPM" if args.discrete_scale == 1.0 else f"discrete LDPM, {a:g}×{b:g}×{c:g} mm"
             ax.plot(1e3 * e_d, s_d, "-", label=f"{what} ({res['discrete_wall_s']:.0f} s)")
             res["discrete_peak_MPa"] = float(s_d.max())
             res["discrete_at_end_MPa"] = float(s_d[-1])
