@@ -12,9 +12,13 @@ at a time, from one run:
 2. **loading rate** of the discrete prism: the demo's ramp (0.3 mm in 0.02 s, 15 mm/s) and
    slower ones (``--rate-factors``: the duration multiplied by each factor);
 3. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
-   strain rate), whose cut surface holds a smaller share of the particles.
+   strain rate), whose cut surface holds a smaller share of the particles;
+4. **end restraint**: ``--ends frictionless`` runs the discrete prisms with frictionless ends
+   (the demo's case ``compression_frictionless``: end nodes free to slide in x and y), the
+   loading under which the macro state is uniform and FE² reduces to the laterally free RVE
+   of item 1.
 
-A fourth candidate, the FE² macro mesh (the cause), is measured with ``hcg-fe2 fe2`` runs of the demo's config
+A fifth candidate, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs of the demo's configs
 at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
 
 Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak, the wall time
@@ -23,7 +27,7 @@ and, for the discrete runs, the largest kinetic / external work ratio.
 Usage (one rank: the runs are small)::
 
     .venv/bin/python benchmarks/bench_fe2_prism_compression.py [--rate-factors 1 2 4]
-        [--scale 2] [--rve-box 100] [--seed 0] [--outdir results/prism_compression_study]
+        [--scale 2] [--rve-box 100] [--rve-axis x] [--ends fixed] [--seed 0] [--outdir results/prism_compression_study]
 """
 from __future__ import annotations
 
@@ -52,12 +56,17 @@ def at_strain(eps, sig, target=EPS_COMPARE) -> float:
     return float(np.interp(target, eps, sig))
 
 
-def discrete(case_dir: Path, seed: int, factor: float, scale: float) -> dict:
-    """Discrete compression prism of the demo, duration × ``factor``, size × ``scale``."""
+#: End conditions of the discrete prisms (``--ends``) and the demo's load case of each.
+ENDS = {"fixed": "compression", "frictionless": "compression_frictionless"}
+
+
+def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str = "fixed") -> dict:
+    """Discrete compression prism of the demo, duration × ``factor``, size × ``scale``, with
+    ``ends`` (a key of :data:`ENDS`)."""
     import demo_fe2_prism as demo
     from hcg_fe2.discrete.run import read_history, resolve_config, run
 
-    cfg = demo.discrete_config("compression", seed, scale=scale)
+    cfg = demo.discrete_config(ENDS[ends], seed, scale=scale)
     size = cfg["specimen"]["generate"]["size"]
     top = next(b for b in cfg["bc"] if b["set"] == "top")
     top["uz"]["velocity"] /= factor               # same strain, duration × factor
@@ -74,12 +83,18 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float) -> dict:
     work = h.get("external_work_Nmm")
     ratio = float(np.max(ke[1:] / np.maximum(np.abs(work[1:]), 1e-30))) if ke is not None and work is not None else float("nan")
     return {"rate_mm_per_s": abs(top["uz"]["velocity"]), "strain_rate_per_s": abs(top["uz"]["velocity"]) / size[2],
-            "size_mm": size, "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
-            "max_kinetic_over_work": ratio, "steps": s.steps, "wall_s": wall}
+            "size_mm": size, "ends": ends, "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
+            "max_kinetic_over_work": ratio, "strain_at_peak": float(eps[np.argmax(sig)]),
+            "steps": s.steps, "wall_s": wall}
 
 
-def rve(box: float, seed: int, confined: bool, increments: int) -> dict:
-    """The periodic RVE of the FE² run in compression along x (implicit solver, as in FE²)."""
+#: Axes of the RVE compression (``--rve-axis``); the prism is loaded along z.
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def rve(box: float, seed: int, confined: bool, increments: int, axis: str = "x") -> dict:
+    """The periodic RVE of the FE² run in compression along ``axis`` (implicit solver, as in
+    FE²). One realization is not isotropic: its response depends on the axis by a few per cent."""
     from hcg_fe2.geometry.mix import get_mix
     from hcg_fe2.geometry.periodic import generate_periodic_rve
     from hcg_fe2.ldpm.material import get_material
@@ -89,20 +104,22 @@ def rve(box: float, seed: int, confined: bool, increments: int) -> dict:
     r = generate_periodic_rve(get_mix("benchmark"), box, seed)
     solver = PeriodicRVESolver(r, get_material("A"), SolverOptions(compute_tangent=False))
     strain = 1.2 * EPS_COMPARE
-    if confined:   # all strains prescribed: E11 = −λ ε, the others 0
+    k = AXES[axis]
+    if confined:   # all strains prescribed: E_kk = −λ ε, the others 0
         d = np.zeros(6)
-        d[0] = -strain
-        path = mixed.LoadPath("confined", [mixed.LoadPhase("c", increments, np.ones(6, bool), d, np.zeros(6))])
+        d[k] = -strain
+        path = mixed.LoadPath("confined", [mixed.LoadPhase("c", increments, np.ones(6, bool), d, np.zeros(6))], k)
     else:
-        path = mixed.unconfined_compression(strain, increments)
+        path = mixed.unconfined_compression(strain, increments, axis=k)
     t0 = time.perf_counter()
     res = mixed.run_path(solver, path)
     wall = time.perf_counter() - t0
-    eps = np.r_[0.0, -res.column("strain", 0)]
-    sig = np.r_[0.0, -res.column("stress", 0)]
-    return {"box_mm": box, "particles": int(r.n_particles), "lateral": "strain 0" if confined else "stress 0",
+    eps = np.r_[0.0, -res.column("strain", k)]
+    sig = np.r_[0.0, -res.column("stress", k)]
+    return {"box_mm": box, "particles": int(r.n_particles), "axis": axis,
+            "lateral": "strain 0" if confined else "stress 0",
             "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
-            "increments": len(res.records), "completed": res.completed, "wall_s": wall}
+            "strain_at_peak": float(eps[np.argmax(sig)]), "increments": len(res.records), "completed": res.completed, "wall_s": wall}
 
 
 def main(argv=None) -> int:
@@ -111,6 +128,8 @@ def main(argv=None) -> int:
     p.add_argument("--scale", type=float, nargs="*", default=[2.0], help="larger discrete prisms (size factors)")
     p.add_argument("--rve-box", type=float, nargs="*", default=[50.0, 100.0])
     p.add_argument("--rve-increments", type=int, default=36)
+    p.add_argument("--rve-axis", choices=list(AXES), default="x", help="axis of the RVE compression")
+    p.add_argument("--ends", choices=list(ENDS), default="fixed", help="end conditions of the discrete prisms")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--outdir", default="results/prism_compression_study")
     a = p.parse_args(argv)
@@ -121,20 +140,20 @@ def main(argv=None) -> int:
     rows = {"discrete": [], "rve": []}
     for box in a.rve_box:
         for confined in (False, True):
-            r = rve(box, a.seed, confined, a.rve_increments)
+            r = rve(box, a.seed, confined, a.rve_increments, a.rve_axis)
             rows["rve"].append(r)
-            print(f"RVE L = {box:g} mm ({r['particles']} particles), lateral {r['lateral']}: σ(3e-3) "
-                  f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa, {r['wall_s']:.0f} s", flush=True)
+            print(f"RVE L = {box:g} mm ({r['particles']} particles), along {a.rve_axis}, lateral {r['lateral']}: σ(3e-3) "
+                  f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for f in a.rate_factors:
-        r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0)
+        r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends)
         rows["discrete"].append(r)
-        print(f"discrete 50x50x100, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
-              f"peak {r['peak_MPa']:.2f} MPa, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+        print(f"discrete 50x50x100, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
+              f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for s in a.scale:
-        r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s)
+        r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends)
         rows["discrete"].append(r)
-        print(f"discrete {r['size_mm']}, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
-              f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa, max KE/W "
+        print(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
+              f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
               f"{r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     from hcg_fe2.io.atomic import atomic_write_text

@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: MIT
 # # FE² vs discrete LDPM: a prism in uniaxial tension and in compression (run with mpirun -n 2)
 #
-# The 50 × 50 × 100 mm prism of the benchmark mix (facet preset A), fixed ends, loaded by the
-# top-face displacement, is computed twice per load case:
+# The 50 × 50 × 100 mm prism of the benchmark mix (facet preset A), loaded by the top-face
+# displacement, is computed twice per load case (tension and compression with fixed ends,
+# compression with frictionless ends):
 #
-# * **FE²** (``hcg-fe2 fe2``, configs ``demos/configs/fe2_prism_{tension,compression}.toml``):
+# * **FE²** (``hcg-fe2 fe2``, configs ``demos/configs/fe2_prism_<case>.toml``):
 #   P1 tetrahedra on DOLFINx, one periodic LDPM RVE (L = 50 mm, ~85 particles) per Gauss point,
 #   activated adaptively when its elastic facet stresses approach the facet strength;
 # * **discrete LDPM** (``hcg-fe2 run``): a generated prism of the same size, mix and material,
@@ -28,9 +29,15 @@
 # its like-for-like reference is the large-prism limit: ``--discrete-scale 2`` runs the discrete
 # prisms at twice the size (about 6× the cost, measured; curves in strain and nominal stress).
 #
+# The third case, compression with **frictionless ends** (``compression_frictionless``), takes
+# the end restraint out: the FE² state is uniform, so FE² is the RVE's own unconfined response
+# (no mesh dependence before the peak; the FE² path ends just past it), and the discrete prism
+# shows its size effect alone (docs/fe2.md, "The prism in compression").
+#
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
-# writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25, discrete_tension,
-# discrete_compression}/ (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and
+# writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25,
+# fe2_compression_frictionless, discrete_tension, discrete_compression,
+# discrete_compression_frictionless}/ (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and
 # ``summary.json``. The default macro mesh (element size 50 mm, 42 tetrahedra; 144 for the
 # compression mesh h/2) and 8 increments keep the demo to a few minutes on 2 cores;
 # ``--element-size 25 --steps 15`` is the configuration of the shipped configs.
@@ -53,8 +60,14 @@ from hcg_fe2.parallel import install_abort_handler
 CONFIGS = Path(__file__).parent / "configs"
 SIZE = (50.0, 50.0, 100.0)
 AREA = SIZE[0] * SIZE[1]
-CASES = {"tension": {"u_max": 0.03, "duration": 0.02},
-         "compression": {"u_max": -0.3, "duration": 0.02}}
+#: Load cases: top displacement of the discrete run (mm) and its duration (s), end conditions,
+#: plot title. Each has its FE² config demos/configs/fe2_prism_<case>.toml, which sets the FE²
+#: path (frictionless: to 0.225 mm, just past the FE² peak; the discrete prism, loaded as in the
+#: fixed case, peaks later).
+CASES = {"tension": {"u_max": 0.03, "duration": 0.02, "ends": "fixed", "title": "tension"},
+         "compression": {"u_max": -0.3, "duration": 0.02, "ends": "fixed", "title": "compression"},
+         "compression_frictionless": {"u_max": -0.3, "duration": 0.02, "ends": "frictionless",
+                                      "title": "compression, frictionless ends"}}
 #: --quick: fraction of the load path (and of the discrete run) that is computed.
 QUICK_FRACTION = 0.5
 #: --quick: mass scaling of the discrete run (its kinetic energy stays small at this rate).
@@ -65,7 +78,12 @@ DISCRETE_SCALE_RANGE = (1.0, 4.0)
 
 def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0,
                     scale: float = 1.0) -> dict:
-    """Discrete LDPM prism test with fixed ends matching the FE² config (velocity ramp).
+    """Discrete LDPM prism test with the ends of the FE² config of ``case`` (velocity ramp).
+
+    Fixed ends: all six DOFs of the end nodes held (the top ones moving in z). Frictionless
+    ends: the end nodes keep u_z (0 at the bottom, the ramp at the top) and θ_x = θ_y = 0 (flat
+    platens) and slide freely in x and y, except the node nearest to the centre of each end,
+    held in x and y against rigid-body motion.
 
     ``fraction`` < 1 stops the run at that fraction of the top displacement, at the same rate.
     ``scale`` multiplies every dimension of the prism, at the same strain rate and strain path
@@ -77,15 +95,24 @@ def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: f
     ramp = 0.1 * c["duration"]
     velocity = scale * c["u_max"] / (c["duration"] - ramp / 2)
     duration = ramp / 2 + fraction * (c["duration"] - ramp / 2)
-    fixed = {k: 0.0 for k in ("ux", "uy", "uz", "rx", "ry", "rz")}
-    top = dict(fixed)
+    sets = {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": size[2]}}
+    if c["ends"] == "fixed":
+        held = ("ux", "uy", "uz", "rx", "ry", "rz")
+    else:   # frictionless: flat platens (uz, θx, θy), free to slide; the centre nodes hold x, y
+        held = ("uz", "rx", "ry")
+        centre = [size[0] / 2, size[1] / 2]
+        sets.update(bottom_centre={"nearest": [*centre, 0.0]}, top_centre={"nearest": [*centre, size[2]]})
+    bottom = {k: 0.0 for k in held}
+    top = dict(bottom)
     top["uz"] = {"type": "velocity_ramp", "velocity": velocity, "ramp_time": ramp}
+    bc = [{"set": "bottom", **bottom}, {"set": "top", **top}]
+    if c["ends"] == "frictionless":
+        bc += [{"set": f"{end}_centre", "ux": 0.0, "uy": 0.0} for end in ("bottom", "top")]
     return {"title": f"discrete LDPM prism {'x'.join(f'{d:g}' for d in size)}, {case}",
             "specimen": {"generate": {"mix": "benchmark", "shape": "prism", "size": size, "seed": seed}},
             "material": {"preset": "A"},
             "solver": {"duration": duration, "time_step_factor": 0.9, "mass_scaling": mass_scaling},
-            "sets": {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": size[2]}},
-            "bc": [{"set": "bottom", **fixed}, {"set": "top", **top}],
+            "sets": sets, "bc": bc,
             "output": {"every": int(round(100 * scale)), "progress_every": 0, "fields_every": 0}}
 
 
@@ -192,7 +219,7 @@ def main(argv=None):
             res["wall_time_ratio_fe2_over_discrete"] = res["fe2_wall_s"] / res["discrete_wall_s"]
         ax.set_xlabel("strain |u|/height [‰]")
         ax.set_ylabel("nominal stress |F|/area [MPa]")
-        ax.set_title(f"prism 50×50×100, {case} ({comm.size} ranks)")
+        ax.set_title(f"prism 50×50×100, {CASES[case]['title']} ({comm.size} ranks)")
         ax.grid(alpha=0.3)
         ax.legend()
     fig.tight_layout()
