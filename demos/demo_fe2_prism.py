@@ -32,7 +32,9 @@
 # The third case, compression with **frictionless ends** (``compression_frictionless``), takes
 # the end restraint out: the FE² state is uniform, so FE² is the RVE's own unconfined response
 # (no mesh dependence before the peak; the FE² path ends just past it), and the discrete prism
-# shows its size effect alone (docs/fe2.md, "The prism in compression").
+# shows its size effect alone: peaks of 44.35 MPa (FE²), 54.58 MPa (this discrete prism) and
+# 48.58 MPa (one 3× larger, converged with size), measured on one rank (docs/fe2.md, "The
+# prism in compression").
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25,
