@@ -8,7 +8,8 @@ at a time, from one run:
 
 1. **the RVE alone**: the periodic RVE of the FE² run (L = 50 mm) and a larger one
    (``--rve-box``) in unconfined compression (lateral stresses zero) and in compression with
-   the lateral strains held at zero, the two limits of the end restraint;
+   the lateral strains held at zero, the two limits of the end restraint, along ``--rve-axis``
+   (x by default; the prism is loaded along z);
 2. **loading rate** of the discrete prism: the demo's ramp (0.3 mm in 0.02 s, 15 mm/s) and
    slower ones (``--rate-factors``: the duration multiplied by each factor);
 3. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
@@ -21,7 +22,7 @@ at a time, from one run:
 A fifth candidate, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs of the demo's configs
 at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
 
-Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak, the wall time
+Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak and its strain, the wall time
 and, for the discrete runs, the largest kinetic / external work ratio.
 
 Usage (one rank: the runs are small)::
