@@ -41,7 +41,8 @@
 # fe2_compression_frictionless, discrete_tension, discrete_compression,
 # discrete_compression_frictionless}/ (history.csv, run.json, ...), ``fe2_vs_discrete.png`` and
 # ``summary.json``. The default macro mesh (element size 50 mm, 42 tetrahedra; 144 for the
-# compression mesh h/2) and 8 increments keep the demo to a few minutes on 2 cores;
+# compression mesh h/2) and 8 increments keep the demo to about 10 minutes on 2 cores (10 min
+# 29 s measured with the three cases, idle machine);
 # ``--element-size 25 --steps 15`` is the configuration of the shipped configs.
 # ``--quick`` runs the tension case only, in 2 increments up to QUICK_FRACTION of the top
 # displacement (pre-peak, already nonlinear), and the discrete prism over the same displacement
