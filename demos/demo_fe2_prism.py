@@ -100,17 +100,16 @@ def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: f
     duration = ramp / 2 + fraction * (c["duration"] - ramp / 2)
     sets = {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": size[2]}}
     if c["ends"] == "fixed":
-        held = ("ux", "uy", "uz", "rx", "ry", "rz")
+        held, centres = ("ux", "uy", "uz", "rx", "ry", "rz"), []
     else:   # frictionless: flat platens (uz, θx, θy), free to slide; the centre nodes hold x, y
-        held = ("uz", "rx", "ry")
-        centre = [size[0] / 2, size[1] / 2]
-        sets.update(bottom_centre={"nearest": [*centre, 0.0]}, top_centre={"nearest": [*centre, size[2]]})
+        held, centres = ("uz", "rx", "ry"), [("bottom", 0.0), ("top", size[2])]
+    for end, z in centres:
+        sets[f"{end}_centre"] = {"nearest": [size[0] / 2, size[1] / 2, z]}
     bottom = {k: 0.0 for k in held}
     top = dict(bottom)
     top["uz"] = {"type": "velocity_ramp", "velocity": velocity, "ramp_time": ramp}
     bc = [{"set": "bottom", **bottom}, {"set": "top", **top}]
-    if c["ends"] == "frictionless":
-        bc += [{"set": f"{end}_centre", "ux": 0.0, "uy": 0.0} for end in ("bottom", "top")]
+    bc += [{"set": f"{end}_centre", "ux": 0.0, "uy": 0.0} for end, _ in centres]
     return {"title": f"discrete LDPM prism {'x'.join(f'{d:g}' for d in size)}, {case}",
             "specimen": {"generate": {"mix": "benchmark", "shape": "prism", "size": size, "seed": seed}},
             "material": {"preset": "A"},
