@@ -15,9 +15,10 @@ at a time, from one run:
 3. **specimen size / surface layer**: a discrete prism scaled by ``--scale`` (same mix, same
    strain rate), whose cut surface holds a smaller share of the particles;
 4. **end restraint**: ``--ends frictionless`` runs the discrete prisms with frictionless ends
-   (the demo's case ``compression_frictionless``: end nodes free to slide in x and y), the
-   loading under which the macro state is uniform and FE² reduces to the laterally free RVE
-   of item 1.
+   (the demo's case ``compression_frictionless``: end nodes free to slide in x and y and to
+   rotate), the loading under which the macro state is uniform and FE² reduces to the
+   laterally free RVE of item 1; ``--ends frictionless_flat`` also holds the end nodes'
+   rotations θ_x, θ_y (the flat platens of the LDPM benchmark's frictionless test).
 
 A fifth candidate, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs of the demo's configs
 at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
@@ -57,8 +58,10 @@ def at_strain(eps, sig, target=EPS_COMPARE) -> float:
     return float(np.interp(target, eps, sig))
 
 
-#: End conditions of the discrete prisms (``--ends``) and the demo's load case of each.
-ENDS = {"fixed": "compression", "frictionless": "compression_frictionless"}
+#: End conditions of the discrete prisms (``--ends``, keys of the demo's ``END_DOFS``) and the
+#: demo's load case of each.
+ENDS = {"fixed": "compression", "frictionless": "compression_frictionless",
+        "frictionless_flat": "compression_frictionless"}
 
 
 def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str = "fixed") -> dict:
@@ -67,7 +70,7 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
     import demo_fe2_prism as demo
     from hcg_fe2.discrete.run import read_history, resolve_config, run
 
-    cfg = demo.discrete_config(ENDS[ends], seed, scale=scale)
+    cfg = demo.discrete_config(ENDS[ends], seed, scale=scale, ends=ends)
     size = cfg["specimen"]["generate"]["size"]
     top = next(b for b in cfg["bc"] if b["set"] == "top")
     top["uz"]["velocity"] /= factor               # same strain, duration × factor

@@ -31,10 +31,13 @@
 #
 # The third case, compression with **frictionless ends** (``compression_frictionless``), takes
 # the end restraint out: the FE² state is uniform, so FE² is the RVE's own unconfined response
-# (no mesh dependence before the peak; the FE² path ends just past it), and the discrete prism
-# shows its size effect alone: peaks of 44.35 MPa (FE²), 54.58 MPa (this discrete prism) and
-# 48.58 MPa (one 3× larger, converged with size), measured on one rank (docs/fe2.md, "The
-# prism in compression").
+# (no mesh dependence before the peak; the FE² path ends just past it). The discrete end nodes
+# hold u_z only: they slide and rotate freely, as the end face of the FE² continuum carries
+# neither shear nor couples. Peaks: 44.35 MPa (FE²) and 45.87 MPa (this discrete prism; 46.16
+# MPa for one 2× larger: no size effect left). Holding the end nodes' rotations as well (the
+# flat platens of the LDPM benchmark, ``bench_fe2_prism_compression.py --ends
+# frictionless_flat``) raises the small prism's peak to 54.58 MPa and makes it size dependent
+# (docs/fe2.md, "The prism in compression").
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25,
@@ -79,14 +82,24 @@ QUICK_MASS_SCALING = 100.0
 DISCRETE_SCALE_RANGE = (1.0, 4.0)
 
 
+#: End conditions of the discrete prism: the DOFs held on every end node. ``frictionless`` is
+#: the discrete counterpart of the FE² config's ends (u_z only: no shear traction and no end
+#: couples, as on the face of a Cauchy continuum); ``frictionless_flat`` also holds θ_x = θ_y,
+#: the flat-platen convention of the LDPM benchmark's frictionless test
+#: (demos/configs/unconfined_compression_free.toml), which restrains the end cells' rotations.
+END_DOFS = {"fixed": ("ux", "uy", "uz", "rx", "ry", "rz"),
+            "frictionless": ("uz",),
+            "frictionless_flat": ("uz", "rx", "ry")}
+
+
 def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: float = 1.0,
-                    scale: float = 1.0) -> dict:
+                    scale: float = 1.0, ends: str | None = None) -> dict:
     """Discrete LDPM prism test with the ends of the FE² config of ``case`` (velocity ramp).
 
-    Fixed ends: all six DOFs of the end nodes held (the top ones moving in z). Frictionless
-    ends: the end nodes keep u_z (0 at the bottom, the ramp at the top) and θ_x = θ_y = 0 (flat
-    platens) and slide freely in x and y, except the node nearest to the centre of each end,
-    held in x and y against rigid-body motion.
+    ``ends`` (a key of :data:`END_DOFS`, by default the case's) names the DOFs held on the end
+    nodes, 0 at the bottom and the ramp in u_z at the top. Fixed ends hold all six. With either
+    frictionless kind the end nodes slide freely in x and y, except the node nearest to the
+    centre of each end, held in x and y against rigid-body motion.
 
     ``fraction`` < 1 stops the run at that fraction of the top displacement, at the same rate.
     ``scale`` multiplies every dimension of the prism, at the same strain rate and strain path
@@ -99,10 +112,8 @@ def discrete_config(case: str, seed: int, fraction: float = 1.0, mass_scaling: f
     velocity = scale * c["u_max"] / (c["duration"] - ramp / 2)
     duration = ramp / 2 + fraction * (c["duration"] - ramp / 2)
     sets = {"bottom": {"plane": "z", "value": 0.0}, "top": {"plane": "z", "value": size[2]}}
-    if c["ends"] == "fixed":
-        held, centres = ("ux", "uy", "uz", "rx", "ry", "rz"), []
-    else:   # frictionless: flat platens (uz, θx, θy), free to slide; the centre nodes hold x, y
-        held, centres = ("uz", "rx", "ry"), [("bottom", 0.0), ("top", size[2])]
+    held = END_DOFS[ends or c["ends"]]
+    centres = [] if "ux" in held else [("bottom", 0.0), ("top", size[2])]
     for end, z in centres:
         sets[f"{end}_centre"] = {"nearest": [size[0] / 2, size[1] / 2, z]}
     bottom = {k: 0.0 for k in held}
