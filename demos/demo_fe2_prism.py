@@ -34,10 +34,10 @@
 # (no mesh dependence before the peak; the FE² path ends just past it). The discrete end nodes
 # hold u_z only: they slide and rotate freely, as the end face of the FE² continuum carries
 # neither shear nor couples. Peaks: 44.35 MPa (FE²) and 45.87 MPa (this discrete prism; 46.16
-# MPa for one 2× larger: no size effect left). Holding the end nodes' rotations as well (the
-# flat platens of the LDPM benchmark, ``bench_fe2_prism_compression.py --ends
-# frictionless_flat``) raises the small prism's peak to 54.58 MPa and makes it size dependent
-# (docs/fe2.md, "The prism in compression").
+# MPa for one 2× larger, same seed). Holding the end nodes' rotations as well (the flat platens
+# of the LDPM benchmark, ``bench_fe2_prism_compression.py --ends frictionless_flat``) raises the
+# small prism's peak to 54.58 MPa, 13 % above the 2× prism's (docs/fe2.md, "The prism in
+# compression").
 #
 # ``mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py demos/demo_fe2_prism.py``
 # writes results/demo_fe2/{fe2_tension, fe2_compression, fe2_compression_h25,
