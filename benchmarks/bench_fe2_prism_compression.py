@@ -18,7 +18,9 @@ at a time, from one run:
    (the demo's case ``compression_frictionless``: end nodes free to slide in x and y and to
    rotate), the loading under which the macro state is uniform and FE² reduces to the
    laterally free RVE of item 1; ``--ends frictionless_flat`` also holds the end nodes'
-   rotations θ_x, θ_y (the flat platens of the LDPM benchmark's frictionless test).
+   rotations θ_x, θ_y (the flat platens of the LDPM benchmark's frictionless test);
+   ``--ends fixed_translations`` holds the end nodes' translations and leaves their rotations
+   free (fixed ends without the glued cells' rotational restraint).
 
 A fifth candidate, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs of the demo's configs
 at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
@@ -60,7 +62,7 @@ def at_strain(eps, sig, target=EPS_COMPARE) -> float:
 
 #: End conditions of the discrete prisms (``--ends``, keys of the demo's ``END_DOFS``) and the
 #: demo's load case of each.
-ENDS = {"fixed": "compression", "frictionless": "compression_frictionless",
+ENDS = {"fixed": "compression", "fixed_translations": "compression", "frictionless": "compression_frictionless",
         "frictionless_flat": "compression_frictionless"}
 
 

@@ -87,7 +87,12 @@ DISCRETE_SCALE_RANGE = (1.0, 4.0)
 #: couples, as on the face of a Cauchy continuum); ``frictionless_flat`` also holds θ_x = θ_y,
 #: the flat-platen convention of the LDPM benchmark's frictionless test
 #: (demos/configs/unconfined_compression_free.toml), which restrains the end cells' rotations.
+#: ``fixed_translations`` holds the three translations of every end node and leaves its
+#: rotations free: the discrete counterpart of the FE² config's fixed ends (a Cauchy continuum
+#: has no rotational DOF to hold), against ``fixed``, where the end cells are glued to the
+#: platens and cannot rotate.
 END_DOFS = {"fixed": ("ux", "uy", "uz", "rx", "ry", "rz"),
+            "fixed_translations": ("ux", "uy", "uz"),
             "frictionless": ("uz",),
             "frictionless_flat": ("uz", "rx", "ry")}
 
