@@ -28,7 +28,8 @@ at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
 Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak and its strain, the wall time
 and, for the discrete runs, the largest kinetic / external work ratio.
 
-Usage (one rank: the runs are small)::
+Usage (one rank: the runs are small; the discrete prisms also run under
+``mpirun -n 2 … -m mpi4py``, rank 0 printing and writing the summary)::
 
     .venv/bin/python benchmarks/bench_fe2_prism_compression.py [--rate-factors 1 2 4]
         [--scale 2] [--rve-box 100] [--rve-axis x] [--ends fixed] [--seed 0] [--outdir results/prism_compression_study]
@@ -79,8 +80,11 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
     top["uz"]["ramp_time"] *= factor
     cfg["solver"]["duration"] *= factor
     cfg["output"]["every"] = int(100 * factor * scale)
+    from mpi4py import MPI
+
     t0 = time.perf_counter()
     s = run(resolve_config(config=cfg), case_dir)
+    MPI.COMM_WORLD.barrier()        # under mpirun rank 0 writes history.csv; the others wait for it
     wall = time.perf_counter() - t0
     h = read_history(case_dir / "history.csv")
     eps = -h["top.uz_mm"] / size[2]
@@ -141,30 +145,35 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     from hcg_fe2.log import setup_logging
 
+    from mpi4py import MPI
+
     setup_logging("WARNING")
+    root = MPI.COMM_WORLD.rank == 0
+    say = print if root else (lambda *args, **kw: None)
     out = Path(a.outdir)
     rows = {"discrete": [], "rve": []}
     for box in a.rve_box:
         for confined in (False, True):
             r = rve(box, a.seed, confined, a.rve_increments, a.rve_axis)
             rows["rve"].append(r)
-            print(f"RVE L = {box:g} mm ({r['particles']} particles), along {a.rve_axis}, lateral {r['lateral']}: σ(3e-3) "
+            say(f"RVE L = {box:g} mm ({r['particles']} particles), along {a.rve_axis}, lateral {r['lateral']}: σ(3e-3) "
                   f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for f in a.rate_factors:
         r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends)
         rows["discrete"].append(r)
-        print(f"discrete 50x50x100, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
+        say(f"discrete 50x50x100, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
               f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for s in a.scale:
         r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends)
         rows["discrete"].append(r)
-        print(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
+        say(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
               f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
               f"{r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     from hcg_fe2.io.atomic import atomic_write_text
 
-    atomic_write_text(out / "summary.json", json.dumps({**rows, "argv": sys.argv[1:]}, indent=2))
+    if root:
+        atomic_write_text(out / "summary.json", json.dumps({**rows, "argv": sys.argv[1:]}, indent=2))
     return 0
 
 
