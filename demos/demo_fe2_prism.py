@@ -28,6 +28,8 @@
 # 50 × 50 × 100 mm, whose nodes lie 73 % on its surface. FE²'s periodic RVE has no surface, so
 # its like-for-like reference is the large-prism limit: ``--discrete-scale 2`` runs the discrete
 # prisms at twice the size (about 6× the cost, measured; curves in strain and nominal stress).
+# The glued end cells' held rotations are not this size effect: with them free
+# (``bench_fe2_prism_compression.py --ends fixed_translations``) the three prisms lose < 1 %.
 #
 # The third case, compression with **frictionless ends** (``compression_frictionless``), takes
 # the end restraint out: the FE² state is uniform, so FE² is the RVE's own unconfined response
