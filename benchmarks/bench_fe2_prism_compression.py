@@ -143,9 +143,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--outdir", default="results/prism_compression_study")
     a = p.parse_args(argv)
-    from hcg_fe2.log import setup_logging
-
     from mpi4py import MPI
+
+    from hcg_fe2.log import setup_logging
 
     setup_logging("WARNING")
     root = MPI.COMM_WORLD.rank == 0
@@ -157,18 +157,18 @@ def main(argv=None) -> int:
             r = rve(box, a.seed, confined, a.rve_increments, a.rve_axis)
             rows["rve"].append(r)
             say(f"RVE L = {box:g} mm ({r['particles']} particles), along {a.rve_axis}, lateral {r['lateral']}: σ(3e-3) "
-                  f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, {r['wall_s']:.0f} s", flush=True)
+                f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for f in a.rate_factors:
         r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends)
         rows["discrete"].append(r)
         say(f"discrete 50x50x100, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
-              f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+            f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for s in a.scale:
         r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends)
         rows["discrete"].append(r)
         say(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
-              f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
-              f"{r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+            f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
+            f"{r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     from hcg_fe2.io.atomic import atomic_write_text
 
