@@ -32,7 +32,8 @@ Usage (one rank: the runs are small; the discrete prisms also run under
 ``mpirun -n 2 … -m mpi4py``, rank 0 printing and writing the summary)::
 
     .venv/bin/python benchmarks/bench_fe2_prism_compression.py [--rate-factors 1 2 4]
-        [--scale 2] [--rve-box 100] [--rve-axis x] [--ends fixed] [--seed 0] [--outdir results/prism_compression_study]
+        [--scale 2] [--rve-box 100] [--rve-axis x] [--ends fixed] [--seed 0] [--set KEY=VALUE]
+        [--outdir results/prism_compression_study]
 """
 from __future__ import annotations
 
@@ -67,9 +68,10 @@ ENDS = {"fixed": "compression", "fixed_translations": "compression", "frictionle
         "frictionless_flat": "compression_frictionless"}
 
 
-def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str = "fixed") -> dict:
+def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str = "fixed", overrides=()) -> dict:
     """Discrete compression prism of the demo, duration × ``factor``, size × ``scale``, with
-    ``ends`` (a key of :data:`ENDS`)."""
+    ``ends`` (a key of :data:`ENDS`) and ``overrides`` (``key=value`` of the discrete run
+    configuration, e.g. ``material.tensile_characteristic_length=2000``)."""
     import demo_fe2_prism as demo
     from hcg_fe2.discrete.run import read_history, resolve_config, run
 
@@ -83,7 +85,7 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
     from mpi4py import MPI
 
     t0 = time.perf_counter()
-    s = run(resolve_config(config=cfg), case_dir)
+    s = run(resolve_config(config=cfg, overrides=list(overrides)), case_dir)
     MPI.COMM_WORLD.barrier()        # under mpirun rank 0 writes history.csv; the others wait for it
     wall = time.perf_counter() - t0
     h = read_history(case_dir / "history.csv")
@@ -93,7 +95,7 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
     work = h.get("external_work_Nmm")
     ratio = float(np.max(ke[1:] / np.maximum(np.abs(work[1:]), 1e-30))) if ke is not None and work is not None else float("nan")
     return {"rate_mm_per_s": abs(top["uz"]["velocity"]), "strain_rate_per_s": abs(top["uz"]["velocity"]) / size[2],
-            "size_mm": size, "ends": ends, "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
+            "size_mm": size, "ends": ends, "overrides": list(overrides), "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
             "max_kinetic_over_work": ratio, "strain_at_peak": float(eps[np.argmax(sig)]),
             "steps": s.steps, "wall_s": wall}
 
@@ -141,6 +143,9 @@ def main(argv=None) -> int:
     p.add_argument("--rve-axis", choices=list(AXES), default="x", help="axis of the RVE compression")
     p.add_argument("--ends", choices=list(ENDS), default="fixed", help="end conditions of the discrete prisms")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override of the discrete prisms' run configuration (repeatable), "
+                        "e.g. material.tensile_characteristic_length=2000; not applied to the RVEs")
     p.add_argument("--outdir", default="results/prism_compression_study")
     a = p.parse_args(argv)
     from mpi4py import MPI
@@ -159,12 +164,12 @@ def main(argv=None) -> int:
             say(f"RVE L = {box:g} mm ({r['particles']} particles), along {a.rve_axis}, lateral {r['lateral']}: σ(3e-3) "
                 f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for f in a.rate_factors:
-        r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends)
+        r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends, a.set)
         rows["discrete"].append(r)
         say(f"discrete 50x50x100, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
             f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
     for s in a.scale:
-        r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends)
+        r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends, a.set)
         rows["discrete"].append(r)
         say(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
             f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
