@@ -148,9 +148,17 @@ def main(argv=None) -> int:
                         "e.g. material.tensile_characteristic_length=2000; not applied to the RVEs")
     p.add_argument("--outdir", default="results/prism_compression_study")
     a = p.parse_args(argv)
+    import demo_fe2_prism as demo
     from mpi4py import MPI
 
+    from hcg_fe2.discrete.run import resolve_config
+    from hcg_fe2.errors import InputError
     from hcg_fe2.log import setup_logging
+
+    try:        # a bad --set is refused before any run
+        resolve_config(config=demo.discrete_config(ENDS[a.ends], a.seed, ends=a.ends), overrides=a.set)
+    except InputError as err:
+        p.error(str(err))
 
     setup_logging("WARNING")
     root = MPI.COMM_WORLD.rank == 0
