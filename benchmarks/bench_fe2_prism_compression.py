@@ -116,9 +116,22 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
     return {"rate_mm_per_s": abs(top["uz"]["velocity"]), "strain_rate_per_s": abs(top["uz"]["velocity"]) / size[2],
             "size_mm": size, "ends": ends, "overrides": list(overrides), "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
             "max_kinetic_over_work": ratio, "strain_at_peak": float(eps[np.argmax(sig)]),
-            "steps": s.steps, "wall_s": wall,
+            "steps": s.steps, "wall_s": wall, **quasi_static(h, size),
             "case_dir": case_dir.name,
             "facet_profile": facet_profile(case_dir, size) if profile_every and MPI.COMM_WORLD.rank == 0 else None}
+
+
+def quasi_static(h: dict, size) -> dict:
+    """How static a discrete run was, from its history ``h``: the largest kinetic / external work
+    ratio beyond ε = 1e-4 (the start of the velocity ramp excluded) and the relative difference of
+    the bottom and top reactions at the peak stress."""
+    eps = -h["top.uz_mm"] / size[2]
+    m = eps > 1e-4
+    ke, work = h.get("kinetic_energy_Nmm"), h.get("external_work_Nmm")
+    k = int(np.argmax(-h["top.Fz_N"]))
+    return {"max_kinetic_over_work_beyond_1e-4": float(np.max(ke[m] / np.maximum(np.abs(work[m]), 1e-30)))
+            if ke is not None and work is not None and m.any() else float("nan"),
+            "reaction_mismatch_at_peak": float(abs(h["top.Fz_N"][k] + h["bottom.Fz_N"][k]) / abs(h["top.Fz_N"][k]))}
 
 
 #: Allowed ``--height-factor`` range (a squat prism below 0.5: about one aggregate layer per end zone).
@@ -197,6 +210,8 @@ def reprofile(dirs) -> int:
     (their ``summary.json`` updated), without running anything."""
     from hcg_fe2.io.atomic import atomic_write_text
 
+    from hcg_fe2.discrete.run import read_history
+
     runs = {}
     for top in map(Path, dirs):
         summary = json.loads((top / "summary.json").read_text())
@@ -205,8 +220,11 @@ def reprofile(dirs) -> int:
                 c for c in sorted(top.glob("discrete_*")) if json.loads((c / "run.json").read_text())
                 ["config"]["specimen"]["generate"]["size"] == r["size_mm"])
             r["case_dir"] = case.name
+            r.update(quasi_static(read_history(case / "history.csv"), r["size_mm"]))
             r["facet_profile"] = facet_profile(case, r["size_mm"])
-            print(f"{case}: peak {r['peak_MPa']:.2f} MPa")
+            print(f"{case}: peak {r['peak_MPa']:.2f} MPa, max KE/W beyond ε = 1e-4 "
+                  f"{r['max_kinetic_over_work_beyond_1e-4']:.2g}, |bottom + top reaction| / top at the peak "
+                  f"{r['reaction_mismatch_at_peak']:.2g}")
             print_profile(print, r)
             runs.setdefault(tuple(r["size_mm"]), []).append(r)
         atomic_write_text(top / "summary.json", json.dumps(summary, indent=2))
@@ -266,10 +284,11 @@ def print_profile(say, r: dict, sd: bool = False) -> None:
         return
     first = r["facet_profile"][0]
     lat, end = first["layer_edges_mm"], first["end_edges_mm"]
-    sd or say("  dissipated energy per volume (mJ/cm³) by distance from the lateral surface (layers "
-        + " ".join(f"{a:g}–{b:g}" for a, b in zip(lat[:-1], lat[1:])) + f" mm; all heights, then beyond "
-        f"{END_EDGES[-1]:g} mm from the ends), by distance from the ends (" 
-        + " ".join(f"{a:g}–{b:g}" for a, b in zip(end[:-1], end[1:])) + " mm), and over the prism:")
+    if not sd:
+        say("  dissipated energy per volume (mJ/cm³) by distance from the lateral surface (layers "
+            + " ".join(f"{a:g}–{b:g}" for a, b in zip(lat[:-1], lat[1:])) + " mm; all heights, then beyond "
+            f"{END_EDGES[-1]:g} mm from the ends), by distance from the ends ("
+            + " ".join(f"{a:g}–{b:g}" for a, b in zip(end[:-1], end[1:])) + " mm), and over the prism:")
     for row in r["facet_profile"]:
         say(f"  ε {row['strain']:.3e}, σ {'±' if sd else ''}{row['stress_MPa']:.2f} MPa: "
             + " ".join(f"{v:.4g}" for v in row["lateral"]) + " | "
@@ -301,6 +320,9 @@ def main(argv=None) -> int:
     p.add_argument("--outdir", default="results/prism_compression_study")
     a = p.parse_args(argv)
     if a.reprofile:
+        for d in map(Path, a.reprofile):      # refused before any work: a folder without a profiled run
+            if not (d / "summary.json").is_file() or not any(d.glob("discrete_*/facets.pvd")):
+                p.error(f"--reprofile {d}: no summary.json with a discrete run written with --facet-profile there")
         return reprofile(a.reprofile)
     import demo_fe2_prism as demo
     from mpi4py import MPI
