@@ -159,15 +159,13 @@ def facet_profile(case_dir: Path, size, strains=(3.75e-4, 7.5e-4, 1.125e-3, 1.5e
     per-volume profiles (mJ/cm³): ``lateral`` (all heights), ``lateral_mid`` (only the zones
     beyond the first 20 mm from the ends, free of their effect) and ``ends`` (all layers). A cut
     surface that cracks first dissipates more per volume in its outer layers."""
-    import xml.etree.ElementTree as ET
-
     from hcg_fe2.discrete.run import read_history
-    from hcg_fe2.io.vtk import read_vtu
+    from hcg_fe2.io.vtk import read_pvd, read_vtu
 
     h = read_history(case_dir / "history.csv")
     eps_h = -h["top.uz_mm"] / size[2]
     sig_h = -h["top.Fz_N"] / (size[0] * size[1])
-    frames = [(float(d.get("timestep")), d.get("file")) for d in ET.parse(case_dir / "facets.pvd").getroot().iter("DataSet")]
+    frames = read_pvd(case_dir / "facets.pvd")
     eps_f = np.interp([t for t, _ in frames], h["time_s"], eps_h)
     lat = _edges(LAYER_EDGES, 0.5 * min(size[0], size[1]))
     end = _edges(END_EDGES, 0.5 * size[2])
@@ -355,14 +353,16 @@ def main(argv=None) -> int:
         r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends, a.set, a.facet_profile, a.height_factor)
         rows["discrete"].append(r)
         say(f"discrete {'x'.join(f'{d:g}' for d in r['size_mm'])}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
-            f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+            f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g} "
+            f"({r['max_kinetic_over_work_beyond_1e-4']:.2g} beyond ε = 1e-4), {r['wall_s']:.0f} s", flush=True)
         print_profile(say, r)
     for s in a.scale:
         r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends, a.set, a.facet_profile, a.height_factor)
         rows["discrete"].append(r)
         say(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
             f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
-            f"{r['max_kinetic_over_work']:.3g}, {r['wall_s']:.0f} s", flush=True)
+            f"{r['max_kinetic_over_work']:.3g} ({r['max_kinetic_over_work_beyond_1e-4']:.2g} beyond ε = 1e-4), "
+            f"{r['wall_s']:.0f} s", flush=True)
         print_profile(say, r)
     out.mkdir(parents=True, exist_ok=True)
     from hcg_fe2.io.atomic import atomic_write_text

@@ -21,7 +21,7 @@ DENSITY = 1e-3      # N·mm per mm³ in the first frame (1 mJ/cm³), twice that 
 def _synthetic_run(folder: Path) -> None:
     """A history (top displaced to ε = 1e-3 at t = 1 and 2e-3 at t = 2, load peaking at t = 1)
     and two facet frames at t = 1, 2 with one tiny facet per grid cell carrying DENSITY × its volume."""
-    from hcg_fe2.io.vtk import write_facets_vtu
+    from hcg_fe2.io.vtk import write_facets_vtu, write_pvd
 
     folder.mkdir(parents=True)
     lines = ["# synthetic history", "time_s,top.uz_mm,top.Fz_N,bottom.Fz_N",
@@ -36,9 +36,8 @@ def _synthetic_run(folder: Path) -> None:
     for k, t in enumerate((1.0, 2.0)):
         energy = np.full(len(c), (k + 1) * DENSITY * GRID ** 3)
         write_facets_vtu(folder / "facets" / f"facets_{k:05d}.vtu", vertices, {"dissipated_energy_Nmm": energy})
-        frames.append(f'<DataSet timestep="{t:.9e}" file="facets/facets_{k:05d}.vtu"/>')
-    (folder / "facets.pvd").write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
-                                       "<Collection>\n" + "\n".join(frames) + "\n</Collection>\n</VTKFile>\n")
+        frames.append((t, f"facets/facets_{k:05d}.vtu"))
+    write_pvd(folder / "facets.pvd", frames)
 
 
 def test_uniform_density_in_every_bin_and_linear_in_strain(tmp_path):

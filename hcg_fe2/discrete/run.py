@@ -30,12 +30,11 @@ from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
 from hcg_fe2.geometry.shapes import make_shape
 from hcg_fe2.geometry.specimen import check_generation_size, generate_specimen, _surface_area
 from hcg_fe2.geometry.workbench import import_workbench, workbench_files
-from hcg_fe2.io.atomic import atomic_open
 from hcg_fe2.io.hdf5 import load_specimen
 from hcg_fe2.io.lifecycle import (check_max_steps, History, prepare_run_folder, Progress, resolve_config as _resolve,
                                   RunLifecycle)
 from hcg_fe2.io.results import plot_history_columns, read_history_csv
-from hcg_fe2.io.vtk import write_facets_vtu
+from hcg_fe2.io.vtk import read_pvd, write_facets_vtu, write_pvd
 from hcg_fe2.io.xdmf import XdmfFieldWriter, fields_path
 from hcg_fe2.ldpm.facet_law import facet_damage
 from hcg_fe2.ldpm.material import material_from_config
@@ -469,8 +468,8 @@ class DiscreteRun:
             self._t3 = fem.Function(self._v3, name="rotation_rad")
             self._xdmf = XdmfFieldWriter(self.comm, fields_path(self.outdir, restart, self.comm), self.part.mesh)
         t = self.solver.report_time
-        self._facet_frames = _read_pvd(self.outdir / "facets.pvd", t) if restart else []
-        self._steel_frames = _read_pvd(self.outdir / "steel.pvd", t) if restart else []
+        self._facet_frames = read_pvd(self.outdir / "facets.pvd", t) if restart else []
+        self._steel_frames = read_pvd(self.outdir / "steel.pvd", t) if restart else []
 
     def write_fields(self) -> None:
         s = self.solver
@@ -503,7 +502,7 @@ class DiscreteRun:
         write_facets_vtu(d / name, cat[0], {"crack_opening_mm": cat[1], "damage": cat[2], "stress_MPa": cat[3],
                                             "dissipated_energy_Nmm": cat[4]})
         self._facet_frames.append((s.report_time, f"facets/{name}"))
-        _write_pvd(self.outdir / "facets.pvd", self._facet_frames)
+        write_pvd(self.outdir / "facets.pvd", self._facet_frames)
 
     def _write_steel(self) -> None:
         if self.comm.rank != 0:
@@ -514,7 +513,7 @@ class DiscreteRun:
         name = f"steel_{len(frames):05d}.vtu"
         self.bars.write_vtu(d / name)
         frames.append((self.solver.report_time, f"steel/{name}"))
-        _write_pvd(self.outdir / "steel.pvd", frames)
+        write_pvd(self.outdir / "steel.pvd", frames)
 
     def close_fields(self) -> None:
         self._xdmf = None
@@ -580,26 +579,6 @@ def run(cfg: dict, outdir, comm=None, restart: bool = False, max_steps: int | No
     err = r.rows[-1][-1] if r.rows else 0.0
     return RunSummary(outdir=lc.outdir, steps=s.step_count, time=s.time, time_step=s.dt, wall_time=wall,
                       energy_error=err, history_rows=len(r.rows))
-
-
-def _write_pvd(path: Path, frames) -> None:
-    """ParaView collection of (time, relative file) frames, written atomically."""
-    with atomic_open(path, "w") as fh:
-        fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
-        for t, fn in frames:
-            fh.write(f'<DataSet timestep="{t:.9e}" file="{fn}"/>\n')
-        fh.write("</Collection>\n</VTKFile>\n")
-
-
-def _read_pvd(path: Path, until: float) -> list:
-    """The (time, relative file) frames of a ParaView collection written by :func:`_write_pvd`
-    up to time ``until`` (relative round-off allowed); [] when there is no such file."""
-    import xml.etree.ElementTree as ET
-
-    if not path.is_file():
-        return []
-    frames = [(float(d.get("timestep")), d.get("file")) for d in ET.parse(path).getroot().iter("DataSet")]
-    return [(t, f) for t, f in frames if t <= until * (1 + 1e-8)]
 
 
 def read_history(path) -> dict:

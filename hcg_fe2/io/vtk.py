@@ -278,3 +278,27 @@ def read_vtu(path) -> dict:
         node = piece.find(tag)
         out[key] = {da.get("Name"): values(da) for da in ([] if node is None else node)}
     return out
+
+
+def write_pvd(path: str | os.PathLike, frames) -> None:
+    """ParaView collection (``.pvd``) of ``(time, file relative to the collection)`` frames,
+    written atomically."""
+    with atomic_open(path, "w") as fh:
+        fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
+        for t, fn in frames:
+            fh.write(f'<DataSet timestep="{t:.9e}" file="{fn}"/>\n')
+        fh.write("</Collection>\n</VTKFile>\n")
+
+
+def read_pvd(path: str | os.PathLike, until: float = float("inf")) -> list:
+    """The ``(time, relative file)`` frames of a collection written by :func:`write_pvd` up to
+    time ``until`` (relative round-off allowed); [] when there is no such file."""
+    from pathlib import Path
+
+    if not Path(path).is_file():
+        return []
+    try:
+        frames = [(float(d.get("timestep")), d.get("file")) for d in ET.parse(path).getroot().iter("DataSet")]
+    except ET.ParseError as err:
+        raise InputError(f"cannot read ParaView collection {path}: {err}") from None
+    return [(t, f) for t, f in frames if t <= until * (1 + 1e-8)]
