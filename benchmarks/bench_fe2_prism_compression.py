@@ -32,7 +32,8 @@ A further candidate, the FE² macro mesh, is measured with ``hcg-fe2 fe2`` runs 
 at several ``mesh.element_size`` (docs/fe2.md, "The prism in compression").
 
 Printed: the nominal stress at ε = 3e-3 (the demo's comparison point), the peak and its strain, the wall time
-and, for the discrete runs, the largest kinetic / external work ratio.
+and, for the discrete runs, the largest kinetic / external work ratio (over the run, and beyond
+ε = 1e-4 where the start of the velocity ramp is excluded).
 
 Usage (one rank: the runs are small; the discrete prisms also run under
 ``mpirun -n 2 … -m mpi4py``, rank 0 printing and writing the summary)::
