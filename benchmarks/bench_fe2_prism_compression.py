@@ -111,12 +111,9 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
     h = read_history(case_dir / "history.csv")
     eps = -h["top.uz_mm"] / size[2]
     sig = -h["top.Fz_N"] / (size[0] * size[1])
-    ke = h.get("kinetic_energy_Nmm")
-    work = h.get("external_work_Nmm")
-    ratio = float(np.max(ke[1:] / np.maximum(np.abs(work[1:]), 1e-30))) if ke is not None and work is not None else float("nan")
     return {"rate_mm_per_s": abs(top["uz"]["velocity"]), "strain_rate_per_s": abs(top["uz"]["velocity"]) / size[2],
             "size_mm": size, "ends": ends, "overrides": list(overrides), "sigma_at_3e-3_MPa": at_strain(eps, sig), "peak_MPa": float(np.max(sig)),
-            "max_kinetic_over_work": ratio, "strain_at_peak": float(eps[np.argmax(sig)]),
+            "strain_at_peak": float(eps[np.argmax(sig)]),
             "steps": s.steps, "wall_s": wall, **quasi_static(h, size),
             "case_dir": case_dir.name,
             "facet_profile": facet_profile(case_dir, size) if profile_every and MPI.COMM_WORLD.rank == 0 else None}
@@ -124,14 +121,19 @@ def discrete(case_dir: Path, seed: int, factor: float, scale: float, ends: str =
 
 def quasi_static(h: dict, size) -> dict:
     """How static a discrete run was, from its history ``h``: the largest kinetic / external work
-    ratio beyond ε = 1e-4 (the start of the velocity ramp excluded) and the relative difference of
-    the bottom and top reactions at the peak stress."""
+    ratio over the run (its first row excluded) and beyond ε = 1e-4 (the start of the velocity
+    ramp excluded), and the relative difference of the bottom and top reactions at the peak stress."""
     eps = -h["top.uz_mm"] / size[2]
-    m = eps > 1e-4
     ke, work = h.get("kinetic_energy_Nmm"), h.get("external_work_Nmm")
+
+    def largest_ratio(rows) -> float:
+        if ke is None or work is None or not rows.any():
+            return float("nan")
+        return float(np.max(ke[rows] / np.maximum(np.abs(work[rows]), 1e-30)))
+
     k = int(np.argmax(-h["top.Fz_N"]))
-    return {"max_kinetic_over_work_beyond_1e-4": float(np.max(ke[m] / np.maximum(np.abs(work[m]), 1e-30)))
-            if ke is not None and work is not None and m.any() else float("nan"),
+    return {"max_kinetic_over_work": largest_ratio(np.arange(eps.size) > 0),
+            "max_kinetic_over_work_beyond_1e-4": largest_ratio(eps > 1e-4),
             "reaction_mismatch_at_peak": float(abs(h["top.Fz_N"][k] + h["bottom.Fz_N"][k]) / abs(h["top.Fz_N"][k]))}
 
 
@@ -350,19 +352,14 @@ def main(argv=None) -> int:
             rows["rve"].append(r)
             say(f"RVE L = {box:g} mm ({r['particles']} particles), along {a.rve_axis}, lateral {r['lateral']}: σ(3e-3) "
                 f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, {r['wall_s']:.0f} s", flush=True)
-    for f in a.rate_factors:
-        r = discrete(out / f"discrete_x{f:g}", a.seed, f, 1.0, a.ends, a.set, a.facet_profile, a.height_factor)
+    runs = [(f"discrete_x{f:g}", f, 1.0, "") for f in a.rate_factors]
+    runs += [(f"discrete_size{s:g}", 1.0, s, " (same strain rate)") for s in a.scale]
+    for name, factor, scale, note in runs:
+        r = discrete(out / name, a.seed, factor, scale, a.ends, a.set, a.facet_profile, a.height_factor)
         rows["discrete"].append(r)
-        say(f"discrete {'x'.join(f'{d:g}' for d in r['size_mm'])}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s: σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, "
-            f"peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W {r['max_kinetic_over_work']:.3g} "
-            f"({r['max_kinetic_over_work_beyond_1e-4']:.2g} beyond ε = 1e-4), {r['wall_s']:.0f} s", flush=True)
-        print_profile(say, r)
-    for s in a.scale:
-        r = discrete(out / f"discrete_size{s:g}", a.seed, 1.0, s, a.ends, a.set, a.facet_profile, a.height_factor)
-        rows["discrete"].append(r)
-        say(f"discrete {r['size_mm']}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s (same strain rate): σ(3e-3) "
-            f"{r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, max KE/W "
-            f"{r['max_kinetic_over_work']:.3g} ({r['max_kinetic_over_work_beyond_1e-4']:.2g} beyond ε = 1e-4), "
+        say(f"discrete {'x'.join(f'{d:g}' for d in r['size_mm'])}, {a.ends} ends, rate {r['rate_mm_per_s']:.3g} mm/s{note}: "
+            f"σ(3e-3) {r['sigma_at_3e-3_MPa']:.2f} MPa, peak {r['peak_MPa']:.2f} MPa at ε {r['strain_at_peak']:.3g}, "
+            f"max KE/W {r['max_kinetic_over_work']:.3g} ({r['max_kinetic_over_work_beyond_1e-4']:.2g} beyond ε = 1e-4), "
             f"{r['wall_s']:.0f} s", flush=True)
         print_profile(say, r)
     out.mkdir(parents=True, exist_ok=True)

@@ -65,4 +65,5 @@ def test_quasi_static_checks_skip_the_start_of_the_ramp():
          "kinetic_energy_Nmm": np.array([0.0, 0.5, 0.01, 0.02]), "external_work_Nmm": np.array([0.0, 1.0, 10.0, 40.0])}
     q = bench.quasi_static(h, SIZE)
     assert q["max_kinetic_over_work_beyond_1e-4"] == pytest.approx(1e-3)    # ε = 5e-5 (ratio 0.5) excluded
+    assert q["max_kinetic_over_work"] == pytest.approx(0.5)                 # over the run: the first row only excluded
     assert q["reaction_mismatch_at_peak"] == pytest.approx(1e-3)
