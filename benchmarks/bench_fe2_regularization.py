@@ -92,6 +92,15 @@ the cells that softened without switching::
         --band-switch S --out results/rk_P_S
     (P = rve, linear; S = bifurcation, softening)
 
+The same continuum on the FE² meshes of the h, h/2, h/4 check (H = 8.8388, 4.4194, 2.2097;
+``--steps`` 120 and 240), which separates the peak's drift from the P1 stiffness's; ``--strip``,
+``--outer-size`` and ``--zone`` vary the supports and the mesh away from the ligament::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --concrete rankine_damage \
+        --rankine-prepeak P --steps 240 --delta 0.3 --band-tolerance 1e-8 --scheme newton \
+        --element-sizes H --regularizations crack_band_post_peak --band-width projected \
+        --band-switch bifurcation --out results/rk_P_hH_n240
+
 and FE² with the bifurcation switch, forward Euler to u = 0.15 mm, one process per mesh::
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 60 --delta 0.15 \
@@ -431,26 +440,29 @@ def plot(results, path, title):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 5))
     sizes = sorted({r["element_size"] for r in results}, reverse=True)
     colors = dict(zip(sizes, plt.cm.viridis(np.linspace(0.0, 0.8, len(sizes)))))
     continuum = any(_concrete(r) == "rankine_damage" for r in results)
     for r in results:
         c = np.array(r["curve"])
         rk = _concrete(r) == "rankine_damage"
-        ax.plot(c[:, 0], c[:, 1] / 1e3, "-." if rk else LINE_STYLES.get(r["regularization"], "-"),
+        linear = rk and r.get("rankine_prepeak") == "linear"
+        style = (":" if linear else "-.") if rk else LINE_STYLES.get(r["regularization"], "-")
+        ax.plot(c[:, 0], c[:, 1] / 1e3, style,
                 color=colors[r["element_size"]], marker=None if rk else ".", lw=1.0 if rk else 1.5,
                 label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
                       + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
                       + (", Rankine continuum" if rk else "")
-                      + (", linear pre-peak" if rk and r.get("rankine_prepeak") == "linear" else ""))
+                      + (", linear pre-peak" if linear else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
     ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)"
-                 + (", Rankine continuum (dash-dot)" if continuum else ""), fontsize=10)
+                 + (",\nRankine continuum (dash-dot; linear pre-peak: dotted without markers)" if continuum else ""),
+                 fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
