@@ -94,7 +94,9 @@ the cells that softened without switching::
 
 The same continuum on the FE² meshes of the h, h/2, h/4 check (H = 8.8388, 4.4194, 2.2097;
 ``--steps`` 120 and 240), which separates the peak's drift from the P1 stiffness's; ``--strip``,
-``--outer-size`` and ``--zone`` vary the supports and the mesh away from the ligament::
+``--outer-size`` and ``--zone`` vary the supports and the mesh away from the ligament,
+``--elastic-near-load MM`` keeps the cells within MM of the load strip elastic, and each
+continuum run prints the band cells that switched before the peak of their curve::
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --concrete rankine_damage \
         --rankine-prepeak P --steps 240 --delta 0.3 --band-tolerance 1e-8 --scheme newton \
@@ -135,6 +137,7 @@ from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.cg.calibration import History, rve_response
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.geometry.shapes import Prism
+from hcg_fe2.ldpm.mandel import mandel_to_tensor_rows
 from hcg_fe2.ldpm.material import get_material
 from hcg_fe2.log import setup_logging
 from hcg_fe2.rve.spec import RVESpec
@@ -273,6 +276,42 @@ class WeakenedRVEMaterial(RVEMaterial):
         return out
 
 
+class ZonedRankineDamage(RankineDamage):
+    """:class:`RankineDamage` whose points in ``elastic`` (bool mask over the local points) keep
+    the elastic law (a probe: is the damage there what moves the beam's peak?)."""
+
+    def __init__(self, *args, elastic=None):
+        super().__init__(*args)
+        self.elastic = np.zeros(self.n_points, bool) if elastic is None else np.asarray(elastic, bool)
+
+    def _evaluate(self, strain, state, points):
+        stress, tangent, ok, trial = super()._evaluate(strain, state, points)
+        el = self.elastic[points]
+        if el.any():
+            stress[el] = strain[el] @ self.C.T
+            tangent[el] = self.C
+            trial["kappa"][el] = state["kappa"][el]
+        return stress, tangent, ok, trial
+
+
+def near_load_strip(centroids, beam_size, strip, distance):
+    """(n,) bool: cell centroids within ``distance`` mm of the load strip (mid-span, top face) in the xz plane."""
+    dx = np.maximum(np.abs(centroids[:, 0] - 0.5 * beam_size[0]) - 0.5 * strip, 0.0)
+    return np.hypot(dx, beam_size[2] - centroids[:, 2]) <= distance
+
+
+def switch_kappa_ratio(state, rankine):
+    """(n,) κ at the switch over κ at the peak of the curve, for the switched points of a
+    :class:`RankineDamage` continuum inside :class:`PostPeakCrackBand` (< 1: switched before the
+    peak of its curve, so the band also scales part of its hardening)."""
+    E, k, f = rankine[0], np.asarray(rankine[2]), np.asarray(rankine[3])
+    C = RankineDamage(*rankine, 1).C
+    band = np.asarray(state["band"], bool)
+    t = mandel_to_tensor_rows(state["band_rve_strain"][band] @ C.T).reshape(-1, 3, 3)
+    kappa = np.linalg.eigvalsh(t)[:, -1] / E if band.any() else np.zeros(0)
+    return kappa / k[int(np.argmax(f))]
+
+
 def nearest_cell(mm, point, comm):
     """Local indices (0 or 1 of them) of the owned cell whose centroid is nearest ``point`` (globally)."""
     x = owned_cell_vertices(mm).mean(axis=1)
@@ -308,9 +347,13 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
 
     WeakenedRVEMaterial.dump_path = args.dump_failure
 
+    centroids = vertices.mean(axis=1)
+    elastic = (near_load_strip(centroids, args.size, args.strip, args.elastic_near_load)
+               if args.elastic_near_load > 0.0 else None)
+
     def factory(n, gi):
         if args.concrete == "rankine_damage":      # the local continuum with the RVE's tensile curve
-            m = RankineDamage(*args.rankine, n, gi)
+            m = ZonedRankineDamage(*args.rankine, n, gi, elastic=elastic)
             if not post_peak:
                 return m
             return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
@@ -361,6 +404,12 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     except ConvergenceError as exc:
         stop = str(exc)
     fields = p.material.cell_fields()
+    early = [0, 0]      # continuum: switched before the peak of the curve (all, within 10 mm of the load strip)
+    if args.concrete == "rankine_damage" and post_peak:
+        st = p.material.state()
+        q = switch_kappa_ratio(st, args.rankine)
+        under = near_load_strip(centroids[np.asarray(st["band"], bool)], args.size, args.strip, 10.0)
+        early = [comm.allreduce(int(np.sum(q < 0.99))), comm.allreduce(int(np.sum((q < 0.99) & under)))]
     vol = np.abs(np.linalg.det(owned_cell_vertices(mm)[:, 1:] - owned_cell_vertices(mm)[:, :1])) / 6.0
     diss = comm.allreduce(float(np.sum(fields.get("rve_dissipation_density_MPa", np.zeros(vol.size)) * vol)))
     active = comm.allreduce(int(np.sum(fields.get("active", np.zeros(vol.size)))))
@@ -400,7 +449,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
             "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
             "band_x_extent_mm": x_hi - x_lo if switched > elsewhere else 0.0, "switched_elsewhere": elsewhere,
-            "softened_unswitched": unswitched,
+            "softened_unswitched": unswitched, "switched_before_peak": early[0],
+            "switched_before_peak_near_load": early[1], "elastic_near_load_mm": args.elastic_near_load,
             **curve_figures(np.array(rows)), "rve_dissipation_Nmm": diss, "wall_s": wall}
 
 
@@ -594,6 +644,8 @@ def main(argv=None):
                     help="the material of the cells: an RVE per cell, or the local Rankine damage continuum whose "
                          "uniaxial curve is the RVE's tension curve along x (no RVE solves; notched and bending "
                          "cases; regularizations none and crack_band_post_peak)")
+    ap.add_argument("--elastic-near-load", type=float, default=0.0, metavar="MM",
+                    help="rankine_damage: cells whose centroid lies within MM of the load strip stay elastic (a probe)")
     ap.add_argument("--rankine-prepeak", choices=("rve", "linear"), default="rve",
                     help="rankine_damage: the RVE's curve as it is, or linear up to its peak stress (the post-peak "
                          "branch moved to start there, i.e. no inelastic strain before the peak)")
@@ -609,6 +661,12 @@ def main(argv=None):
         args.span = 400.0 if args.case == "notched" else 250.0
     if args.delta is None:
         args.delta = {"tension": 0.2, "bending": 0.3, "notched": 0.3}[args.case]
+    if not args.elastic_near_load >= 0.0 or (args.elastic_near_load > 0.0 and args.concrete != "rankine_damage"):
+        ap.error(f"--elastic-near-load = {args.elastic_near_load:g}: must be ≥ 0 mm, and > 0 only with "
+                 f"--concrete rankine_damage")
+    if args.concrete == "rankine_damage" and (args.case == "tension" or "crack_band" in args.regularizations):
+        ap.error("--concrete rankine_damage: only --case notched/bending with --regularizations none "
+                 "and/or crack_band_post_peak")
     comm = MPI.COMM_WORLD
     setup_logging(args.log_level, comm)
     spec = RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=args.box_length, seed=1,
@@ -618,9 +676,6 @@ def main(argv=None):
                                                      "keep_factorization": not args.no_keep_factorization})
     RVELibrary(spec).realization(spec.seed)
     if args.concrete == "rankine_damage":
-        if args.case == "tension" or "crack_band" in args.regularizations:
-            ap.error("--concrete rankine_damage: only --case notched/bending with --regularizations none "
-                     "and/or crack_band_post_peak")
         args.rankine = rankine_parameters(spec, linear_prepeak=args.rankine_prepeak == "linear")
         if comm.rank == 0:
             E, nu, k, f = args.rankine[0], args.rankine[1], np.array(args.rankine[2]), np.array(args.rankine[3])
@@ -639,7 +694,10 @@ def main(argv=None):
                       f"{r['cell_size_range_mm'][1]:.1f} mm), {reg}: {r['active_rves']} active RVEs, "
                       f"{r['switched_cells']} switched cells ({r['switched_elsewhere']} beyond 30 mm of mid-span; "
                       f"within it crack area Σ V s/L = {r['band_crack_area_mm2']:.0f} mm², x extent of the centroids "
-                      f"{r['band_x_extent_mm']:.1f} mm; {r['softened_unswitched']} softened without switching), "
+                      f"{r['band_x_extent_mm']:.1f} mm; {r['softened_unswitched']} softened without switching"
+                      + (f", {r['switched_before_peak']} switched before the peak of their curve, "
+                         f"{r['switched_before_peak_near_load']} of them within 10 mm of the load strip"
+                         if args.concrete == "rankine_damage" and reg == "crack_band_post_peak" else "") + "), "
                       f"{r['increments']} increments to δ = {r['last_deflection_mm']:.4f} mm (F = {r['last_load_N']:.0f} N); "
                       f"peak {r['peak_N']:.0f} N at δ = {r['deflection_at_peak_mm']:.4f} mm; "
                       f"∫F dδ = {r['external_work_Nmm']:.2f} N·mm, RVE dissipation {r['rve_dissipation_Nmm']:.2f} N·mm; "
