@@ -132,7 +132,7 @@ from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
 from hcg_fe2.fe2.regularization import BAND_SWITCH, BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial
-from hcg_fe2.fe2.analytic_materials import RankineDamage
+from hcg_fe2.fe2.analytic_materials import RankineDamage, isotropic_tangent
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.cg.calibration import History, rve_response
 from hcg_fe2.geometry.mix import get_mix
@@ -304,8 +304,8 @@ def switch_kappa_ratio(state, rankine):
     """(n,) κ at the switch over κ at the peak of the curve, for the switched points of a
     :class:`RankineDamage` continuum inside :class:`PostPeakCrackBand` (< 1: switched before the
     peak of its curve, so the band also scales part of its hardening)."""
-    E, k, f = rankine[0], np.asarray(rankine[2]), np.asarray(rankine[3])
-    C = RankineDamage(*rankine, 1).C
+    E, nu, k, f = rankine[0], rankine[1], np.asarray(rankine[2]), np.asarray(rankine[3])
+    C = isotropic_tangent(E, nu)
     band = np.asarray(state["band"], bool)
     t = mandel_to_tensor_rows(state["band_rve_strain"][band] @ C.T).reshape(-1, 3, 3)
     kappa = np.linalg.eigvalsh(t)[:, -1] / E if band.any() else np.zeros(0)
@@ -410,12 +410,13 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         q = switch_kappa_ratio(st, args.rankine)
         under = near_load_strip(centroids[np.asarray(st["band"], bool)], args.size, args.strip, 10.0)
         early = [comm.allreduce(int(np.sum(q < 0.99))), comm.allreduce(int(np.sum((q < 0.99) & under)))]
-    vol = np.abs(np.linalg.det(owned_cell_vertices(mm)[:, 1:] - owned_cell_vertices(mm)[:, :1])) / 6.0
+    vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
     diss = comm.allreduce(float(np.sum(fields.get("rve_dissipation_density_MPa", np.zeros(vol.size)) * vol)))
     active = comm.allreduce(int(np.sum(fields.get("active", np.zeros(vol.size)))))
     switched = comm.allreduce(int(np.sum(fields.get("crack_band", np.zeros(vol.size)))))
-    hmin = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).min()) if vol.size else np.inf, op=MPI.MIN)
-    hmax = comm.allreduce(float(cell_sizes(owned_cell_vertices(mm)).max()) if vol.size else 0.0, op=MPI.MAX)
+    sizes = cell_sizes(vertices)
+    hmin = comm.allreduce(float(sizes.min()) if vol.size else np.inf, op=MPI.MIN)
+    hmax = comm.allreduce(float(sizes.max()) if vol.size else 0.0, op=MPI.MAX)
     wall = time.perf_counter() - t0
     p.destroy()
     if comm.rank == 0:
@@ -426,7 +427,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     # spread along the beam (x extent of their centroids)
     # (beams: within 30 mm of mid-span; the others sit at the support and load strips)
     on = band > 0
-    xc = owned_cell_vertices(mm)[:, :, 0].mean(axis=1)
+    xc = centroids[:, 0]
     mid = on if args.case == "tension" else on & (np.abs(xc - 0.5 * args.size[0]) <= 30.0)
     crack_area = comm.allreduce(float(np.sum(vol[mid] * band[mid]) / spec.box_length))
     elsewhere = comm.allreduce(int(np.sum(on & ~mid)))
