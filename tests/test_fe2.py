@@ -514,6 +514,21 @@ def test_isotropic_elastic_and_dg0_fields(prism, tmp_path):
     assert (tmp_path / "f.h5").stat().st_size > 0
 
 
+def test_reaction_moments_of_a_uniform_stress_are_the_resultant_through_the_face_centre(prism):
+    """Uniaxial stress σzz = 3 MPa on the 50 × 50 × 100 prism: the top face's nodal reactions are
+    the consistent forces of a uniform traction, whose moment about the face centre is zero and
+    about the origin is r_c × F = (25 Fz, −25 Fz, 0) (r_c = (25, 25, 100) mm)."""
+    p = MacroProblem(prism, lambda n, gi: IsotropicElastic(30e3, 0.2, n, gi),
+                     [Dirichlet("bottom", 2), Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("top", 2, 0.0, 0.01)])
+    IncrementalSolver(p).advance_to(1.0)
+    Fz = p.reactions()["top"][2]
+    M = p.reaction_moments({"top": (25.0, 25.0, 100.0), "bottom": (25.0, 25.0, 0.0)})
+    assert np.abs(M["top"]).max() < 1e-10 * abs(Fz) * 50.0 and np.abs(M["bottom"]).max() < 1e-10 * abs(Fz) * 50.0
+    M0 = p.reaction_moments({"top": (0.0, 0.0, 0.0)})["top"]
+    np.testing.assert_allclose(M0, [25.0 * Fz, -25.0 * Fz, 0.0], rtol=0, atol=1e-10 * abs(Fz) * 50.0)
+    p.destroy()
+
+
 def test_convergence_orders_helper():
     r = [1.0, 1e-2, 1e-4, 1e-8]
     assert np.allclose(convergence_orders(r), [1.0, 2.0])

@@ -377,6 +377,21 @@ class MacroProblem:
             out[name] = self.comm.allreduce(f, op=MPI.SUM)
         return out
 
+    def reaction_moments(self, points: dict) -> dict:
+        """{surface: (3,) moment Σ (xᵢ − p) × fᵢ about ``points[surface]`` (mm) of the support forces
+        on the specimen at the surface's nodes, N·mm}, from the last assembly (as :meth:`reactions`)."""
+        from mpi4py import MPI
+
+        arr = self.b_int.getArray(readonly=True)
+        x = self.V.tabulate_dof_coordinates()
+        out = {}
+        for name, p in points.items():
+            blocks, _ = self._surface_blocks[name]
+            f = np.stack([arr[self._bs * blocks + c] for c in range(3)], axis=1)
+            m = np.cross(x[blocks] - np.asarray(p, float), f).sum(axis=0) if blocks.size else np.zeros(3)
+            out[name] = self.comm.allreduce(m, op=MPI.SUM)
+        return out
+
     def surface_displacements(self) -> dict:
         """{surface: (3,) mean nodal displacement, mm}."""
         from mpi4py import MPI

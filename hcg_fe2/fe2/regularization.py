@@ -348,11 +348,7 @@ class PostPeakCrackBand(MaterialWrapper):
             JT = np.transpose(J, (0, 2, 1))
             tangent[sw] = inv_s[sw, None, None] * np.transpose(np.linalg.solve(JT, np.transpose(D[sw], (0, 2, 1))),
                                                                  (0, 2, 1))
-        # switch: the first committed increment with negative second-order work fixes the reference
-        work2 = np.einsum("ni,ni->n", stress - state["Stress"], strain - state["Strain"])
-        new = ~band & (work2 < 0.0)
-        if self.switch == "bifurcation" and ok.all():
-            new |= self._lost_ellipticity(D, ~band & ~new, points)
+        new = self._switching(strain, stress, D, e, ok, state, points)
         factor = state["band_factor"]
         if self.cell_vertices is not None and new.any():
             # s = L / h_n, h_n: the cell's width along the crack normal of the switching increment
@@ -367,6 +363,16 @@ class PostPeakCrackBand(MaterialWrapper):
                  "band_stress": np.where(new[:, None], stress, state["band_stress"]),
                  "rve_strain": e, "rve_tangent": D}
         return stress, tangent, ok, trial
+
+    def _switching(self, strain, stress, D, e, ok, state, points) -> np.ndarray:
+        """(k,) bool: the unswitched points whose trial increment switches them (``switch``): the first
+        increment with negative second-order work, and with ``"bifurcation"`` also the first whose
+        tangent D has lost ellipticity. ``e`` is the trial RVE strain (for subclasses)."""
+        work2 = np.einsum("ni,ni->n", stress - state["Stress"], strain - state["Strain"])
+        new = ~state["band"] & (work2 < 0.0)
+        if self.switch == "bifurcation" and ok.all():
+            new |= self._lost_ellipticity(D, ~state["band"] & ~new, points)
+        return new
 
     def _lost_ellipticity(self, D, candidates, points) -> np.ndarray:
         """(k,) bool: candidate points whose tangent D is not the elastic one and has lost ellipticity."""
