@@ -103,6 +103,19 @@ continuum run prints the band cells that switched before the peak of their curve
         --element-sizes H --regularizations crack_band_post_peak --band-width projected \
         --band-switch bifurcation --out results/rk_P_hH_n240
 
+Two more continuum probes on those meshes: ``--peak-fields`` writes the state at the peak load
+(``OUT/peak_fields_h*.npz``) and prints the mid-span section per height (mean σxx within 9 mm,
+the opening ∫ ε_in dx of all and of the band cells, the x extent of the cells near the peak of
+their curve), and ``--switch-at-kappa Q`` also switches a cell once its κ reaches Q κ_peak (the
+band then scales the end of the hardening branch too). Every beam run records the strips'
+reaction moments about their centres per increment (``strip_history`` in the summary) and prints
+the support strips' clamping moments at the peak::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --concrete rankine_damage \
+        --rankine-prepeak rve --steps 240 --delta 0.3 --band-tolerance 1e-8 --scheme newton \
+        --element-sizes H --regularizations crack_band_post_peak --band-width projected \
+        --band-switch bifurcation --peak-fields [--switch-at-kappa Q] --out results/pf_hH
+
 and FE² with the bifurcation switch, forward Euler to u = 0.15 mm, one process per mesh::
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 60 --delta 0.15 \
@@ -300,6 +313,50 @@ def near_load_strip(centroids, beam_size, strip, distance):
     return np.hypot(dx, beam_size[2] - centroids[:, 2]) <= distance
 
 
+class KappaSwitchBand(PostPeakCrackBand):
+    """:class:`PostPeakCrackBand` over a :class:`RankineDamage` continuum that also switches a
+    point once its κ (largest effective principal stress / E of the RVE strain) reaches
+    ``fraction`` × κ at the peak of the curve (a probe: the band then scales the last part of the
+    hardening branch as well; ``fraction`` = 1 is the peak itself)."""
+
+    def __init__(self, *args, kappa_switch=np.inf, **kw):
+        super().__init__(*args, **kw)
+        self.kappa_switch = float(kappa_switch)
+
+    def _switching(self, strain, stress, D, e, ok, state, points):
+        new = super()._switching(strain, stress, D, e, ok, state, points)
+        C = self.concrete.C
+        s1 = np.linalg.eigvalsh(mandel_to_tensor_rows(e @ C.T).reshape(-1, 3, 3))[:, -1]
+        return new | (~state["band"] & (s1 / self.concrete.E >= self.kappa_switch))
+
+
+def ligament_profile(f, x_mid, half_width, dz, rankine):
+    """Mid-span section of a continuum state ``f`` (the arrays of ``peak_fields_*.npz``), binned in
+    z by ``dz``: per bin (z centre, mean σ_xx of the cells within ``half_width`` of x_mid, the
+    opening ∫ ε_in,xx dx over all cells of the bin (ε_in = ε − C⁻¹σ of the macro strain, /ly),
+    the same over the band cells only, and the x extent (max − min centroid x) of the cells with
+    κ ≥ 0.5 and ≥ 0.9 κ at the peak of the curve); rows (n, 7)."""
+    E, nu, k, fc = rankine[0], rankine[1], np.asarray(rankine[2]), np.asarray(rankine[3])
+    C_inv = np.linalg.inv(isotropic_tangent(E, nu))
+    kp = k[int(np.argmax(fc))]
+    c, V, ly = f["centroid"], f["volume"], float(f["thickness"])
+    e_in = f["strain"][:, 0] - (f["stress"] @ C_inv.T)[:, 0]
+    q = f["kappa"] / kp
+    rows = []
+    for z0 in np.arange(0.0, c[:, 2].max() + dz, dz):
+        b = (c[:, 2] >= z0) & (c[:, 2] < z0 + dz) & (np.abs(c[:, 0] - x_mid) <= 60.0)
+        if not b.any():
+            continue
+        sec = b & (np.abs(c[:, 0] - x_mid) <= half_width)
+        sxx = float(np.sum(f["stress"][sec, 0] * V[sec]) / np.sum(V[sec])) if sec.any() else np.nan
+        w_all = float(np.sum(e_in[b] * V[b]) / (ly * dz))
+        bb = b & f["band"]
+        w_band = float(np.sum(e_in[bb] * V[bb]) / (ly * dz))
+        ext = [float(np.ptp(c[b & (q >= t), 0])) if np.any(b & (q >= t)) else 0.0 for t in (0.5, 0.9)]
+        rows.append((z0 + 0.5 * dz, sxx, w_all, w_band, *ext, float(np.sum(bb))))
+    return np.array(rows)
+
+
 def switch_kappa_ratio(state, rankine):
     """(n,) κ at the switch over κ at the peak of the curve, for the switched points of a
     :class:`RankineDamage` continuum inside :class:`PostPeakCrackBand` (< 1: switched before the
@@ -356,8 +413,10 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             m = ZonedRankineDamage(*args.rankine, n, gi, elastic=elastic)
             if not post_peak:
                 return m
-            return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
-                                     box_length=spec.box_length, switch=args.band_switch)
+            return KappaSwitchBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
+                                   box_length=spec.box_length, switch=args.band_switch,
+                                   kappa_switch=np.inf if args.switch_at_kappa is None else
+                                   args.switch_at_kappa * args.kappa_peak)
         inner = WeakenedRVEMaterial(lib, n, gi, None if post_peak else factors, weak, 1.0 - args.weakening)
         ind = lib.indicator(inner.global_index)
         m = AdaptiveMaterial(inner, ind, threshold, elastic_tangent=inner.elastic_tangent)
@@ -369,14 +428,27 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         return PostPeakCrackBand(m, factors, tolerance=args.band_tolerance, switch=args.band_switch)
 
     t0 = time.perf_counter()
-    p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded])
+    beam = args.case in ("bending", "notched")
+    # the strips' reaction moments about their centres (y: about the beam's width axis), per increment
+    centres = ({name: (xc, 0.5 * args.size[1], z) for name, (xc, z) in
+                StripBeam(*args.size, span=args.span, strip=args.strip).strips().items()} if beam else {})
+    p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded] + [n for n in centres if n != loaded])
+    strip_rows = []     # (u, F, Rz left, Rz right, My left, My right, My load)
     rows = [(0.0, 0.0)]
     left = [0.0]    # largest free residual an accepted increment left (N)
+    at_peak = {}    # --peak-fields: the committed state of the increment with the largest load
 
     def on_step(rec):
         f = sign * p.reactions()[loaded][2]
         u = sign * p.surface_displacements()[loaded][2]
+        if args.peak_fields and f > max(r[1] for r in rows):
+            at_peak.clear()
+            at_peak.update(p.material.state(), u=u, F=f)
         rows.append((u, f))
+        if beam:
+            R, M = p.reactions(), p.reaction_moments(centres)
+            strip_rows.append((u, f, R["support_left"][2], R["support_right"][2], M["support_left"][1],
+                               M["support_right"][1], M["load"][1]))
         r_left = rec.residuals[-1] if rec.residuals else 0.0
         left[0] = max(left[0], r_left)
         if comm.rank == 0:      # the curve so far, kept if the run is stopped before its summary
@@ -411,6 +483,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         under = near_load_strip(centroids[np.asarray(st["band"], bool)], args.size, args.strip, 10.0)
         early = [comm.allreduce(int(np.sum(q < 0.99))), comm.allreduce(int(np.sum((q < 0.99) & under)))]
     vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
+    if at_peak:
+        save_peak_fields(args, h, at_peak, centroids, vol, comm)
     diss = comm.allreduce(float(np.sum(fields.get("rve_dissipation_density_MPa", np.zeros(vol.size)) * vol)))
     active = comm.allreduce(int(np.sum(fields.get("active", np.zeros(vol.size)))))
     switched = comm.allreduce(int(np.sum(fields.get("crack_band", np.zeros(vol.size)))))
@@ -452,7 +526,34 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "band_x_extent_mm": x_hi - x_lo if switched > elsewhere else 0.0, "switched_elsewhere": elsewhere,
             "softened_unswitched": unswitched, "switched_before_peak": early[0],
             "switched_before_peak_near_load": early[1], "elastic_near_load_mm": args.elastic_near_load,
-            **curve_figures(np.array(rows)), "rve_dissipation_Nmm": diss, "wall_s": wall}
+            "switch_at_kappa": args.switch_at_kappa if args.concrete == "rankine_damage" else None,
+            **curve_figures(np.array(rows)), "rve_dissipation_Nmm": diss, "wall_s": wall,
+            "strip_history": strip_rows, **strip_figures(strip_rows)}
+
+
+def save_peak_fields(args, h, st, centroids, vol, comm):
+    """Gather the continuum's committed state at the peak load to rank 0 and write
+    ``OUT/peak_fields_h{h}.npz`` (centroid, volume, macro strain and stress, κ, band, band factor;
+    u and F of the peak) and print its mid-span section (:func:`ligament_profile`)."""
+    n = vol.size
+    local = {"centroid": centroids, "volume": vol, "strain": st["Strain"], "stress": st["Stress"],
+             "kappa": st.get("concrete.kappa", st.get("kappa")), "band": np.asarray(st.get("band", np.zeros(n)), bool),
+             "band_factor": st.get("band_factor", np.ones(n))}
+    parts = comm.gather(local, root=0)
+    if comm.rank != 0:
+        return
+    f = {k: np.concatenate([q[k] for q in parts]) for k in local}
+    f.update(u=st["u"], F=st["F"], thickness=args.size[1], element_size=h)
+    path = Path(args.out) / f"peak_fields_h{h:g}.npz"
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **f)
+    tmp.replace(path)
+    prof = ligament_profile(f, 0.5 * args.size[0], 9.0, 5.0, args.rankine)
+    print(f"  h = {h:g}: at the peak (F = {st['F']:.1f} N, u = {st['u']:.4f} mm), mid-span section, z bins of 5 mm:\n"
+          "    z (mm)  σxx within 9 mm (MPa)  opening all / band (µm)  x extent κ ≥ 0.5 / 0.9 κpk (mm)  band cells", flush=True)
+    for r in prof:
+        print(f"    {r[0]:6.1f}  {r[1]:9.3f}  {1e3 * r[2]:10.3f} / {1e3 * r[3]:8.3f}  {r[4]:10.1f} / {r[5]:6.1f}  {r[6]:6.0f}",
+              flush=True)
 
 
 def rankine_parameters(spec, max_strain=1.2e-3, increments=240, linear_prepeak=False):
@@ -476,6 +577,17 @@ def rankine_parameters(spec, max_strain=1.2e-3, increments=240, linear_prepeak=F
         k = np.concatenate([[f[j] / E], k[j + 1:] - (k[j] - f[j] / E)])
         f = np.concatenate([[f[j]], f[j + 1:]])
     return E, nu, k.tolist(), f.tolist()
+
+
+def strip_figures(strip_rows):
+    """At the increment of the peak load: the support strips' clamping moments (about their
+    centres, N·mm) and their share of the simple-beam moment F S/4 (as a fraction; S = the
+    supports' distance), from the rows (u, F, Rz left, Rz right, My left, My right, My load)."""
+    if not strip_rows:
+        return {}
+    a = np.array(strip_rows)
+    k = int(np.argmax(a[:, 1]))
+    return {"peak_support_moments_Nmm": [float(a[k, 4]), float(a[k, 5])], "peak_load_strip_moment_Nmm": float(a[k, 6])}
 
 
 def curve_figures(c):
@@ -647,6 +759,12 @@ def main(argv=None):
                          "cases; regularizations none and crack_band_post_peak)")
     ap.add_argument("--elastic-near-load", type=float, default=0.0, metavar="MM",
                     help="rankine_damage: cells whose centroid lies within MM of the load strip stay elastic (a probe)")
+    ap.add_argument("--switch-at-kappa", type=float, default=None, metavar="Q",
+                    help="rankine_damage with crack_band_post_peak: also switch a cell once its κ reaches Q × κ at "
+                         "the peak of the curve (0 < Q ≤ 1; a probe: the band then scales the end of the hardening)")
+    ap.add_argument("--peak-fields", action="store_true",
+                    help="rankine_damage: write the state at the peak load (OUT/peak_fields_h*.npz) and print the "
+                         "mid-span section (stress, opening, extent of the damaged zone per height)")
     ap.add_argument("--rankine-prepeak", choices=("rve", "linear"), default="rve",
                     help="rankine_damage: the RVE's curve as it is, or linear up to its peak stress (the post-peak "
                          "branch moved to start there, i.e. no inelastic strain before the peak)")
@@ -665,6 +783,11 @@ def main(argv=None):
     if not args.elastic_near_load >= 0.0 or (args.elastic_near_load > 0.0 and args.concrete != "rankine_damage"):
         ap.error(f"--elastic-near-load = {args.elastic_near_load:g}: must be ≥ 0 mm, and > 0 only with "
                  f"--concrete rankine_damage")
+    if args.switch_at_kappa is not None and not (0.0 < args.switch_at_kappa <= 1.0 and args.concrete == "rankine_damage"):
+        ap.error(f"--switch-at-kappa = {args.switch_at_kappa:g}: must lie in (0, 1], and only with --concrete "
+                 f"rankine_damage")
+    if args.peak_fields and args.concrete != "rankine_damage":
+        ap.error("--peak-fields: only with --concrete rankine_damage")
     if args.concrete == "rankine_damage" and (args.case == "tension" or "crack_band" in args.regularizations):
         ap.error("--concrete rankine_damage: only --case notched/bending with --regularizations none "
                  "and/or crack_band_post_peak")
@@ -678,6 +801,7 @@ def main(argv=None):
     RVELibrary(spec).realization(spec.seed)
     if args.concrete == "rankine_damage":
         args.rankine = rankine_parameters(spec, linear_prepeak=args.rankine_prepeak == "linear")
+        args.kappa_peak = float(args.rankine[2][int(np.argmax(args.rankine[3]))])
         if comm.rank == 0:
             E, nu, k, f = args.rankine[0], args.rankine[1], np.array(args.rankine[2]), np.array(args.rankine[3])
             print(f"rankine_damage: E = {E:.0f} MPa, nu = {nu:.3f}, RVE tension curve to ε = {k[-1]:.2e}: peak "
@@ -703,6 +827,11 @@ def main(argv=None):
                       f"peak {r['peak_N']:.0f} N at δ = {r['deflection_at_peak_mm']:.4f} mm; "
                       f"∫F dδ = {r['external_work_Nmm']:.2f} N·mm, RVE dissipation {r['rve_dissipation_Nmm']:.2f} N·mm; "
                       f"{r['wall_s']:.0f} s" + (f"; stopped: {r['stopped']}" if r["stopped"] else ""), flush=True)
+                if "peak_support_moments_Nmm" in r:
+                    ml, mr = r["peak_support_moments_Nmm"]
+                    print(f"  at the peak: support strips' moments about their centres {ml:.0f} / {mr:.0f} N·mm "
+                          f"(F S/4 = {r['peak_N'] * args.span / 4:.0f} N·mm), load strip's {r['peak_load_strip_moment_Nmm']:.0f} N·mm",
+                          flush=True)
                 (out / "summary.json").write_text(json.dumps({"args": vars(args), "results": results}, indent=1))
                 plot(results, out / "curves.png", TITLES[args.case])
 

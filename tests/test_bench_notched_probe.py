@@ -2,7 +2,9 @@
 """The continuum probes of ``benchmarks/bench_fe2_regularization.py``: cells kept elastic near
 the load strip (``--elastic-near-load``) answer exactly C ε and never damage, the others are the
 Rankine continuum unchanged; the switch statistic reports κ at the switch over κ at the curve's
-peak, so a band cell that switched at half its peak strain reads 0.5."""
+peak, so a band cell that switched at half its peak strain reads 0.5; ``--switch-at-kappa``
+switches on the hardening branch at the given κ; the mid-span section (``--peak-fields``) sums
+the openings and averages the stresses of constructed cells as stated."""
 from __future__ import annotations
 
 import sys
@@ -59,3 +61,67 @@ def test_switch_kappa_ratio():
     e = np.linalg.solve(C, sigma.T).T
     state = {"band": np.array([True, False, True]), "band_rve_strain": np.stack([e[0], np.zeros(6), e[1]])}
     np.testing.assert_allclose(switch_kappa_ratio(state, CURVE), [0.5, 1.5], rtol=1e-12)
+
+
+def test_kappa_switch_at_the_given_fraction_of_the_peak_strain():
+    """``--switch-at-kappa 0.745``: a point in uniaxial strain switches in the first increment whose
+    κ reaches 0.745 × 2e-4 = 1.49e-4 (κ = 1.5e-4, the 15th), on the hardening branch, where the
+    plain band (Δσ:Δε > 0, elliptic tangent) does not switch it."""
+    from bench_fe2_regularization import KappaSwitchBand
+    from hcg_fe2.fe2.analytic_materials import RankineDamage
+    from hcg_fe2.fe2.regularization import PostPeakCrackBand
+
+    probe = KappaSwitchBand(RankineDamage(*CURVE, 1), np.array([2.0]), tolerance=1e-10, kappa_switch=0.745 * 2e-4)
+    plain = PostPeakCrackBand(RankineDamage(*CURVE, 1), np.array([2.0]), tolerance=1e-10)
+    C = probe.concrete.C
+    step = 1e-5 * E / C[0, 0]            # κ = C11 ε11 / E grows by 1e-5 per increment
+    switched = []
+    for i in range(1, 19):               # κ = 1e-5 … 1.8e-4, below the peak strain 2e-4
+        strain = np.zeros((1, 6))
+        strain[0, 0] = i * step
+        for m in (probe, plain):
+            m.update(strain)
+            m.advance()
+        switched.append((bool(probe.state()["band"][0]), bool(plain.state()["band"][0])))
+    first = [i + 1 for i, (a, _) in enumerate(switched) if a][0]
+    assert first == 15
+    assert not any(b for _, b in switched)
+
+
+def test_ligament_profile_opening_and_section_stress():
+    """The mid-span section of a constructed state: the opening of a bin is Σ V ε_in / (ly dz) of
+    its cells (here a band cell with ε_in = 1e-3 in a 2 × 10 × 5 mm cell: 2 µm), the section stress
+    the volume mean of σ_xx within the half width."""
+    from bench_fe2_regularization import ligament_profile
+    from hcg_fe2.fe2.analytic_materials import isotropic_tangent
+
+    C = isotropic_tangent(E, NU)
+    stress = np.zeros((3, 6))
+    stress[:, 0] = [2.0, 1.0, 3.0]
+    strain = np.linalg.solve(C, stress.T).T
+    strain[0, 0] += 1e-3                 # inelastic strain in the first cell
+    f = {"centroid": np.array([[220.0, 5.0, 62.0], [223.0, 5.0, 63.0], [260.0, 5.0, 61.0]]),
+         "volume": np.array([100.0, 100.0, 100.0]), "thickness": 10.0, "strain": strain, "stress": stress,
+         "kappa": np.array([1.9e-4, 1.2e-4, 0.0]), "band": np.array([True, False, False])}
+    rows = ligament_profile(f, 220.0, 5.0, 5.0, CURVE)
+    r = rows[rows[:, 0] == 62.5][0]
+    np.testing.assert_allclose(r[1], 1.5, rtol=1e-12)                      # (2 + 1)/2, the third cell is 40 mm away
+    np.testing.assert_allclose(r[2:4], [100.0 * 1e-3 / 50.0] * 2, rtol=1e-9)  # 2e-3 mm
+    np.testing.assert_allclose(r[4:7], [3.0, 0.0, 1.0])                    # κ ≥ 0.5 κpk: x 220 … 223; ≥ 0.9: one cell
+
+
+def test_probe_options_are_checked_before_any_work(capsys):
+    """``--switch-at-kappa`` outside (0, 1] or without the continuum, and ``--peak-fields`` without
+    it: one line naming the option, exit status 2, before the RVE is built."""
+    import pytest
+    from bench_fe2_regularization import main
+
+    for argv, name in ((["--concrete", "rankine_damage", "--regularizations", "crack_band_post_peak",
+                         "--switch-at-kappa", "1.5"], "--switch-at-kappa = 1.5"),
+                       (["--switch-at-kappa", "0.5"], "--switch-at-kappa = 0.5"),
+                       (["--peak-fields"], "--peak-fields")):
+        with pytest.raises(SystemExit) as exc:
+            main(["--case", "notched", *argv])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert name in err and "rankine_damage" in err
