@@ -79,7 +79,8 @@ regularization on the two cores, then one plot::
 The continuum reference of docs/fe2.md ("A local continuum reference"): ``--concrete
 rankine_damage`` replaces the RVEs by :class:`~hcg_fe2.fe2.analytic_materials.RankineDamage`
 with the uniaxial tension curve of the same RVE (computed first, 9 s; ``--rankine-prepeak
-linear`` keeps only its falling branch), so the macro mesh and the crack band can be studied in
+linear`` keeps only its falling branch, ``bilinear`` replaces its flattening hardening by one
+straight segment to the same peak), so the macro mesh and the crack band can be studied in
 minutes; ``--band-switch softening`` switches cells only at Δσ:Δε < 0 (the default, bifurcation,
 also at the loss of ellipticity); ``--aligned``
 meshes the ligament as a column of cells. Each run prints the crack area of its switched cells
@@ -556,12 +557,16 @@ def save_peak_fields(args, h, st, centroids, vol, comm):
               flush=True)
 
 
-def rankine_parameters(spec, max_strain=1.2e-3, increments=240, linear_prepeak=False):
+def rankine_parameters(spec, max_strain=1.2e-3, increments=240, prepeak="rve"):
     """(E, ν, strains, stresses) of :class:`RankineDamage` from the RVE of ``spec``: its uniaxial
     tension curve along x (other stresses zero), E the initial slope of that curve, ν = −S₁₂/S₁₁
-    of the condensed elastic tangent (mean over the three axis pairs). ``linear_prepeak``: the
-    curve rises linearly to its peak stress f_t at f_t/E, and its falling branch follows, shifted
-    to start there (the RVE's falling branch at the same stresses, without the pre-peak inelastic strain)."""
+    of the condensed elastic tangent (mean over the three axis pairs). ``prepeak``: ``"rve"`` the
+    curve as it is; ``"linear"`` the curve rises linearly to its peak stress f_t at f_t/E, and
+    its falling branch follows, shifted to start there (the RVE's falling branch at the same
+    stresses, without the pre-peak inelastic strain); ``"bilinear"`` the curve is elastic to the
+    last point where the RVE's is (damage < 1e-3) and then straight to the RVE's peak (the same
+    peak strain and stress, so the same pre-peak inelastic strain, with a constant hardening
+    slope instead of the RVE's flattening one), the falling branch unchanged."""
     real = RVELibrary(spec).realization(spec.seed)
     r = rve_response(spec.mix, spec.material, spec.box_length, spec.seed,
                      History("uniaxial_tension", max_strain, increments, stop_after_peak=None),
@@ -572,11 +577,21 @@ def rankine_parameters(spec, max_strain=1.2e-3, increments=240, linear_prepeak=F
     nu = -float(np.mean([S[0, 1] / S[0, 0], S[0, 2] / S[0, 0], S[1, 2] / S[1, 1]]))
     k, f = r.strain[:, 0], r.stress[:, 0]
     E = float(f[0] / k[0])
-    if linear_prepeak:
-        j = int(np.argmax(f))
-        k = np.concatenate([[f[j] / E], k[j + 1:] - (k[j] - f[j] / E)])
-        f = np.concatenate([[f[j]], f[j + 1:]])
+    k, f = prepeak_variant(E, k, f, prepeak)
     return E, nu, k.tolist(), f.tolist()
+
+
+def prepeak_variant(E, k, f, prepeak):
+    """The uniaxial curve (k, f) (from (0, 0), not repeated) with its pre-peak branch as
+    ``prepeak`` says (:func:`rankine_parameters`)."""
+    k, f = np.asarray(k, float), np.asarray(f, float)
+    j = int(np.argmax(f))
+    if prepeak == "bilinear":
+        i = int(np.flatnonzero(f[:j] >= (1.0 - 1e-3) * E * k[:j])[-1])
+        return np.concatenate([k[:i + 1], k[j:]]), np.concatenate([f[:i + 1], f[j:]])
+    if prepeak == "linear":
+        return np.concatenate([[f[j] / E], k[j + 1:] - (k[j] - f[j] / E)]), np.concatenate([[f[j]], f[j + 1:]])
+    return k, f
 
 
 def strip_figures(strip_rows):
@@ -618,7 +633,8 @@ def plot(results, path, title):
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
                       + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
                       + (", Rankine continuum" if rk else "")
-                      + (", linear pre-peak" if linear else ""))
+                      + (f", {r['rankine_prepeak']} pre-peak" if rk and r.get("rankine_prepeak") not in (None, "", "rve")
+                         else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
     ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)"
@@ -765,9 +781,10 @@ def main(argv=None):
     ap.add_argument("--peak-fields", action="store_true",
                     help="rankine_damage: write the state at the peak load (OUT/peak_fields_h*.npz) and print the "
                          "mid-span section (stress, opening, extent of the damaged zone per height)")
-    ap.add_argument("--rankine-prepeak", choices=("rve", "linear"), default="rve",
-                    help="rankine_damage: the RVE's curve as it is, or linear up to its peak stress (the post-peak "
-                         "branch moved to start there, i.e. no inelastic strain before the peak)")
+    ap.add_argument("--rankine-prepeak", choices=("rve", "linear", "bilinear"), default="rve",
+                    help="rankine_damage: the RVE's curve as it is; linear up to its peak stress (the post-peak "
+                         "branch moved to start there, i.e. no inelastic strain before the peak); or bilinear (elastic, "
+                         "then straight to the RVE's peak: the same peak strain, a constant hardening slope)")
     ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                     help="no runs: plot the summary.json of these output folders together into --out")
     args = ap.parse_args(argv)
@@ -800,7 +817,7 @@ def main(argv=None):
                                                      "keep_factorization": not args.no_keep_factorization})
     RVELibrary(spec).realization(spec.seed)
     if args.concrete == "rankine_damage":
-        args.rankine = rankine_parameters(spec, linear_prepeak=args.rankine_prepeak == "linear")
+        args.rankine = rankine_parameters(spec, prepeak=args.rankine_prepeak)
         args.kappa_peak = float(args.rankine[2][int(np.argmax(args.rankine[3]))])
         if comm.rank == 0:
             E, nu, k, f = args.rankine[0], args.rankine[1], np.array(args.rankine[2]), np.array(args.rankine[3])

@@ -125,3 +125,23 @@ def test_probe_options_are_checked_before_any_work(capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()[-1]
         assert name in err and "rankine_damage" in err
+
+
+def test_prepeak_variants_keep_the_peak_and_the_falling_branch():
+    """``--rankine-prepeak``: "bilinear" keeps the elastic start, the peak point (the same peak
+    strain, so the same pre-peak inelastic strain) and the falling branch, with one straight
+    hardening segment between; "linear" puts the peak stress on the elastic line and shifts the
+    falling branch by the pre-peak inelastic strain."""
+    from bench_fe2_regularization import prepeak_variant
+
+    k = np.array([1e-5, 2e-5, 3e-5, 4e-5, 6e-5, 8e-5, 1e-4])
+    f = np.array([0.3, 0.6, 0.85, 1.0, 1.1, 0.8, 0.5])          # elastic (E = 3e4) to 2e-5, peak 1.1 at 6e-5
+    kb, fb = prepeak_variant(3e4, k, f, "bilinear")
+    np.testing.assert_array_equal(kb, [1e-5, 2e-5, 6e-5, 8e-5, 1e-4])
+    np.testing.assert_array_equal(fb, [0.3, 0.6, 1.1, 0.8, 0.5])
+    kl, fl = prepeak_variant(3e4, k, f, "linear")
+    np.testing.assert_allclose(kl, [1.1 / 3e4, 1.1 / 3e4 + 2e-5, 1.1 / 3e4 + 4e-5], rtol=1e-12)
+    np.testing.assert_array_equal(fl, [1.1, 0.8, 0.5])
+    kr, fr = prepeak_variant(3e4, k, f, "rve")
+    np.testing.assert_array_equal(kr, k)
+    np.testing.assert_array_equal(fr, f)
