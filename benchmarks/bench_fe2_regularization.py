@@ -326,6 +326,8 @@ class KappaSwitchBand(PostPeakCrackBand):
 
     def _switching(self, strain, stress, D, e, ok, state, points):
         new = super()._switching(strain, stress, D, e, ok, state, points)
+        if not np.isfinite(self.kappa_switch):
+            return new
         C = self.concrete.C
         s1 = np.linalg.eigvalsh(mandel_to_tensor_rows(e @ C.T).reshape(-1, 3, 3))[:, -1]
         return new | (~state["band"] & (s1 / self.concrete.E >= self.kappa_switch))
@@ -333,8 +335,9 @@ class KappaSwitchBand(PostPeakCrackBand):
 
 def ligament_profile(f, x_mid, half_width, dz, rankine):
     """Mid-span section of a continuum state ``f`` (the arrays of ``peak_fields_*.npz``), binned in
-    z by ``dz``: per bin (z centre, mean σ_xx of the cells within ``half_width`` of x_mid, the
-    opening ∫ ε_in,xx dx over all cells of the bin (ε_in = ε − C⁻¹σ of the macro strain, /ly),
+    z by ``dz`` (cells within 60 mm of x_mid): per bin (z centre, mean σ_xx of the cells within
+    ``half_width`` of x_mid, the opening ∫ ε_in,xx dx over the cells of the bin (ε_in = ε − C⁻¹σ
+    of the macro strain, /ly),
     the same over the band cells only, and the x extent (max − min centroid x) of the cells with
     κ ≥ 0.5 and ≥ 0.9 κ at the peak of the curve); rows (n, 7)."""
     E, nu, k, fc = rankine[0], rankine[1], np.asarray(rankine[2]), np.asarray(rankine[3])
@@ -440,14 +443,15 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     at_peak = {}    # --peak-fields: the committed state of the increment with the largest load
 
     def on_step(rec):
-        f = sign * p.reactions()[loaded][2]
+        R = p.reactions()
+        f = sign * R[loaded][2]
         u = sign * p.surface_displacements()[loaded][2]
         if args.peak_fields and f > max(r[1] for r in rows):
             at_peak.clear()
             at_peak.update(p.material.state(), u=u, F=f)
         rows.append((u, f))
         if beam:
-            R, M = p.reactions(), p.reaction_moments(centres)
+            M = p.reaction_moments(centres)
             strip_rows.append((u, f, R["support_left"][2], R["support_right"][2], M["support_left"][1],
                                M["support_right"][1], M["load"][1]))
         r_left = rec.residuals[-1] if rec.residuals else 0.0
@@ -595,9 +599,9 @@ def prepeak_variant(E, k, f, prepeak):
 
 
 def strip_figures(strip_rows):
-    """At the increment of the peak load: the support strips' clamping moments (about their
-    centres, N·mm) and their share of the simple-beam moment F S/4 (as a fraction; S = the
-    supports' distance), from the rows (u, F, Rz left, Rz right, My left, My right, My load)."""
+    """At the increment of the peak load: the support strips' clamping moments and the load
+    strip's moment (about their centres, N·mm), from the rows (u, F, Rz left, Rz right, My left,
+    My right, My load)."""
     if not strip_rows:
         return {}
     a = np.array(strip_rows)

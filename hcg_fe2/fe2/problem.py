@@ -248,6 +248,7 @@ class MacroProblem:
         self.timers = {"strain": 0.0, "material": 0.0, "assemble": 0.0, "solve": 0.0}
         self.n_material_calls = 0
         self._dg0 = None
+        self._node_coordinates = None      # (nodes, 3) of the P1 space, for reaction_moments
 
     # ------------------------------------------------------------------ load
     def set_load(self, lam: float) -> None:
@@ -383,7 +384,9 @@ class MacroProblem:
         from mpi4py import MPI
 
         arr = self.b_int.getArray(readonly=True)
-        x = self.V.tabulate_dof_coordinates()
+        if self._node_coordinates is None:
+            self._node_coordinates = self.V.tabulate_dof_coordinates()
+        x = self._node_coordinates
         out = {}
         for name, p in points.items():
             blocks, _ = self._surface_blocks[name]
