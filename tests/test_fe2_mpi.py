@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: MIT
-"""FE² under MPI (issue 5): 1 vs 2 ranks give the same reaction history, and every Gauss point is
-evaluated exactly once per material update, on its owner rank.
+"""FE² under MPI (issue 5): 1 vs 2 ranks give the same reaction history (forces and the faces'
+reaction moments), and every Gauss point is evaluated exactly once per material update, on its
+owner rank.
 
 Run with ``mpirun -n 2 ... -m pytest -m mpi tests/test_fe2_mpi.py``; the COMM_WORLD run is
 compared with a COMM_SELF (1-rank) run of the same problem on rank 0. Serially both are 1-rank
@@ -34,18 +35,21 @@ def _history(comm, size, h, factory, top, path, nominal):
     """Reactions after every increment, per-cell counters and committed per-cell arrays (rank 0)."""
     mm = _mesh(comm, size, h)
     p = MacroProblem(mm, factory, _bcs(top))
-    rows = []
+    rows, moments = [], []
+    centres = {"top": (0.5 * size[0], 0.5 * size[1], size[2]), "bottom": (0.5 * size[0], 0.5 * size[1], 0.0)}
 
     def record(rec):
         r = p.reactions()
         rows.append(np.concatenate([r["top"], r["bottom"], p.surface_displacements()["top"]]))
+        m = p.reaction_moments(centres)
+        moments.append(np.concatenate([m["top"], m["bottom"]]))
 
     s = IncrementalSolver(p, NewtonOptions(rtol=1e-10), StepOptions(grow_factor=1.0), on_step=record)
     for lam in path:
         s.advance_to(lam, nominal_increment=nominal)
     m = p.material
     inner = getattr(m, "inner", None)
-    out = {"reactions": np.array(rows), "calls": p.n_material_calls,
+    out = {"reactions": np.array(rows), "moments": np.array(moments), "calls": p.n_material_calls,
            "evaluations": p.gather_by_global_cell(m.evaluations),
            "local_evaluations": int(m.evaluations.sum()), "n_points": p.n_points,
            "stress": p.gather_by_global_cell(m.state()["Stress"])}
@@ -78,6 +82,10 @@ def _compare(world, self_, n_cells, label):
     print(f"{label}: {len(b['reactions'])} increments, max |F_2 ranks − F_1 rank| / max|F| = {d:.1e}")
     assert a["reactions"].shape == b["reactions"].shape
     assert d < 1e-10, d
+    # the faces' reaction moments about their centres (relative to max |F| × 50 mm at least)
+    dm = np.abs(a["moments"] - b["moments"]).max() / max(np.abs(b["moments"]).max(), 50.0 * scale)
+    print(f"{label}: max |M| = {np.abs(b['moments']).max():.3e} N·mm, relative difference {dm:.1e}")
+    assert dm < 1e-10, dm
     # every Gauss point evaluated exactly once per material update, on one rank only
     assert a["calls"] == b["calls"]
     assert np.all(a["evaluations"] == a["calls"]) and np.all(b["evaluations"] == b["calls"])
