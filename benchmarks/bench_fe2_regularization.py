@@ -328,9 +328,16 @@ class KappaSwitchBand(PostPeakCrackBand):
         new = super()._switching(strain, stress, D, e, ok, state, points)
         if not np.isfinite(self.kappa_switch):
             return new
-        C = self.concrete.C
-        s1 = np.linalg.eigvalsh(mandel_to_tensor_rows(e @ C.T).reshape(-1, 3, 3))[:, -1]
-        return new | (~state["band"] & (s1 / self.concrete.E >= self.kappa_switch))
+        kappa = equivalent_strain(e, self.concrete.C, self.concrete.E)
+        return new | (~state["band"] & (kappa >= self.kappa_switch))
+
+
+def equivalent_strain(strain, C, E):
+    """(n,) κ-candidate of :class:`RankineDamage` for Mandel strains (n, 6): the largest principal
+    value of the effective stress C ε, over E (not clipped at 0)."""
+    if not len(strain):
+        return np.zeros(0)
+    return np.linalg.eigvalsh(mandel_to_tensor_rows(np.asarray(strain) @ C.T).reshape(-1, 3, 3))[:, -1] / E
 
 
 def ligament_profile(f, x_mid, half_width, dz, rankine):
@@ -368,9 +375,7 @@ def switch_kappa_ratio(state, rankine):
     E, nu, k, f = rankine[0], rankine[1], np.asarray(rankine[2]), np.asarray(rankine[3])
     C = isotropic_tangent(E, nu)
     band = np.asarray(state["band"], bool)
-    t = mandel_to_tensor_rows(state["band_rve_strain"][band] @ C.T).reshape(-1, 3, 3)
-    kappa = np.linalg.eigvalsh(t)[:, -1] / E if band.any() else np.zeros(0)
-    return kappa / k[int(np.argmax(f))]
+    return equivalent_strain(state["band_rve_strain"][band], C, E) / k[int(np.argmax(f))]
 
 
 def nearest_cell(mm, point, comm):
