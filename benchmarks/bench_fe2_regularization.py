@@ -117,6 +117,10 @@ the support strips' clamping moments at the peak::
         --element-sizes H --regularizations crack_band_post_peak --band-width projected \
         --band-switch bifurcation --peak-fields [--switch-at-kappa Q] --out results/pf_hH
 
+``--tip-size S`` meshes the notch roof at S mm on every mesh (within ``--tip-radius``, default
+3 mm, growing with slope 1/2 beyond), so that h, h/2, h/4 resolve the notch tip alike; add it to
+the command above.
+
 and FE² with the bifurcation switch, forward Euler to u = 0.15 mm, one process per mesh::
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 60 --delta 0.15 \
@@ -202,14 +206,29 @@ class NotchedSlab(StripBeam):
     #: > 0: the ligament (from the notch roof to the top) is a column of cells this wide whose
     #: sides are mesh faces (the crack path of the beam, aligned with the mesh); 0: no column
     column: float = 0.0
+    #: > 0: the element size within ``tip_radius`` of the notch roof (the segment between its two
+    #: corners), growing with slope 1/2 beyond it until it meets h; 0: the roof is meshed at h
+    tip_size: float = 0.0
+    tip_radius: float = 3.0
+
+    def tip_distance(self, x, z):
+        """Distance in the xz plane from (x, z) to the notch roof, mm."""
+        dx = max(abs(x - 0.5 * self.lx) - 0.5 * self.notch_width, 0.0)
+        return float(np.hypot(dx, z - self.notch_depth))
 
     def mesh_size(self, x, y, z, h):
         d = abs(x - 0.5 * self.lx) - 0.5 * self.zone
         out = max(h, self.outer_size)
-        return h if d <= 0.0 else min(out, h + 0.5 * d)      # grows with slope 1/2 out of the zone
+        size = h if d <= 0.0 else min(out, h + 0.5 * d)      # grows with slope 1/2 out of the zone
+        if 0.0 < self.tip_size < size:
+            size = min(size, self.tip_size + 0.5 * max(self.tip_distance(x, z) - self.tip_radius, 0.0))
+        return size
 
     def max_mesh_size(self, h):
         return max(h, self.outer_size)
+
+    def min_mesh_size(self, h):
+        return min(h, self.tip_size) if self.tip_size > 0.0 else h
 
     def add_to_occ(self, occ) -> int:
         xm, a, w, s = 0.5 * self.lx, self.notch_depth, self.notch_width, self.strip
@@ -393,7 +412,7 @@ def setup_case(args, h, comm):
         beam = (StripBeam(*args.size, span=args.span, strip=args.strip) if args.case == "bending" else
                 NotchedSlab(*args.size, span=args.span, strip=args.strip, notch_depth=args.notch_depth,
                             notch_width=args.notch_width, zone=args.zone, outer_size=args.outer_size,
-                            column=h if args.aligned else 0.0))
+                            column=h if args.aligned else 0.0, tip_size=args.tip_size, tip_radius=args.tip_radius))
         mm = tag_strips(build_macro_mesh(beam, h, comm), beam)
         bcs = [Dirichlet("support_left", c) for c in range(3)] + [
             Dirichlet("support_right", 1), Dirichlet("support_right", 2), Dirichlet("load", 2, 0.0, -args.delta)]
@@ -760,6 +779,11 @@ def main(argv=None):
     ap.add_argument("--aligned", action="store_true",
                     help="notched: mesh the ligament as a column of cells h wide whose sides are mesh faces (the "
                          "crack band runs along the mesh instead of zigzagging through it)")
+    ap.add_argument("--tip-size", type=float, default=0.0, metavar="MM",
+                    help="notched: element size at the notch roof on every mesh (0: h; > 0: at most h, the same "
+                         "notch-tip resolution on all meshes)")
+    ap.add_argument("--tip-radius", type=float, default=3.0, metavar="MM",
+                    help="notched: distance from the notch roof meshed at --tip-size, mm")
     ap.add_argument("--weakening", type=float, default=0.02, help="tension: relative strength loss of the centre cell")
     ap.add_argument("--span", type=float, default=None, help="support distance, mm (bending 250, notched 400)")
     ap.add_argument("--strip", type=float, default=10.0, help="width of the support/load strips, mm")
@@ -809,6 +833,9 @@ def main(argv=None):
     if not args.elastic_near_load >= 0.0 or (args.elastic_near_load > 0.0 and args.concrete != "rankine_damage"):
         ap.error(f"--elastic-near-load = {args.elastic_near_load:g}: must be ≥ 0 mm, and > 0 only with "
                  f"--concrete rankine_damage")
+    if not (args.tip_size >= 0.0 and args.tip_radius >= 0.0) or (args.tip_size > 0.0 and args.case != "notched"):
+        ap.error(f"--tip-size = {args.tip_size:g}, --tip-radius = {args.tip_radius:g}: must be ≥ 0 mm, and "
+                 f"--tip-size > 0 only with --case notched")
     if args.switch_at_kappa is not None and not (0.0 < args.switch_at_kappa <= 1.0 and args.concrete == "rankine_damage"):
         ap.error(f"--switch-at-kappa = {args.switch_at_kappa:g}: must lie in (0, 1], and only with --concrete "
                  f"rankine_damage")

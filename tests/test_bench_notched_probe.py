@@ -145,3 +145,50 @@ def test_prepeak_variants_keep_the_peak_and_the_falling_branch():
     kr, fr = prepeak_variant(3e4, k, f, "rve")
     np.testing.assert_array_equal(kr, k)
     np.testing.assert_array_equal(fr, f)
+
+
+def test_tip_refinement_size_field_and_mesh():
+    """``--tip-size``: the size field is the tip size within ``tip_radius`` of the notch roof,
+    grows with slope 1/2 beyond it and never exceeds the zone's h; the meshes of h and 2h then
+    have the same cells at the roof (count within 10 %, mean in-plane size within 5 % and 10 % of
+    the tip size), the plain slab's roof cells are over four times as large."""
+    from bench_fe2_regularization import NotchedSlab
+    from hcg_fe2.fe2.mesh import build_macro_mesh
+    from hcg_fe2.fe2.reinforcement import owned_cell_vertices
+
+    slab = NotchedSlab(440.0, 10.0, 100.0, span=400.0, strip=10.0, tip_size=1.0, tip_radius=3.0)
+    xm, a, h = 220.0, 50.0, 8.0
+    assert slab.mesh_size(xm, 0.0, a, h) == 1.0 and slab.mesh_size(xm + 1.0, 0.0, a + 3.0, h) == 1.0
+    assert slab.mesh_size(xm + 1.0, 0.0, a + 7.0, h) == 3.0          # 4 mm beyond the radius
+    assert slab.mesh_size(xm + 5.0, 0.0, a, h) == 1.5                # 4 mm from the corner, 1 beyond the radius
+    assert slab.mesh_size(xm, 0.0, 99.0, h) == h and slab.min_mesh_size(h) == 1.0
+    assert NotchedSlab(440.0, 10.0, 100.0, span=400.0).min_mesh_size(h) == h
+
+    def roof_cells(shape, size):
+        v = owned_cell_vertices(build_macro_mesh(shape, size))
+        c = v.mean(axis=1)
+        near = np.array([shape.tip_distance(x, z) for x, z in c[:, [0, 2]]]) < 3.0
+        i, j = np.triu_indices(4, 1)                   # the six edges, projected on the xz plane
+        edges = np.linalg.norm((v[:, i] - v[:, j])[:, :, [0, 2]], axis=2)
+        longest = edges.max(axis=1)
+        return near.sum(), float(longest.min()), float(longest[near].mean())
+
+    n1, _, s1 = roof_cells(slab, 8.0)
+    n2, _, s2 = roof_cells(slab, 4.0)
+    assert abs(n1 - n2) < 0.1 * n2 and abs(s1 - s2) < 0.05 * s2
+    assert abs(s1 - 1.0) < 0.1 and abs(s2 - 1.0) < 0.1              # the longest in-plane edge ≈ tip size
+    _, _, plain = roof_cells(NotchedSlab(440.0, 10.0, 100.0, span=400.0), 8.0)
+    assert plain > 4.0
+
+
+def test_tip_options_are_checked_before_any_work(capsys):
+    import pytest
+    from bench_fe2_regularization import main
+
+    for argv in (["--case", "notched", "--tip-size", "-1"], ["--case", "bending", "--tip-size", "1"],
+                 ["--case", "notched", "--tip-radius", "-2"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert "--tip-size" in err and "≥ 0 mm" in err

@@ -210,7 +210,8 @@ def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
         shape: a shape of ``hcg_fe2.geometry.shapes`` (``add_to_occ`` returning a volume tag or a list
             of them, ``bounds``); a shape with
             ``mesh_size(x, y, z, h)`` and ``max_mesh_size(h)`` grades the mesh (sizes from h
-            where the shape says, e.g. fine only where a crack will run).
+            where the shape says, e.g. fine only where a crack will run); one that also has
+            ``min_mesh_size(h)`` may go below h (e.g. at a notch tip).
         element_size: target edge length, mm (> 0, ≤ the largest dimension).
         comm: MPI communicator (default COMM_WORLD).
 
@@ -243,9 +244,11 @@ def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
                     gmsh.model.addPhysicalGroup(2, ents, tag)
                     gmsh.model.setPhysicalName(2, tag, name)
                     surfaces[name] = tag
-                # a shape may grade the mesh: mesh_size(x, y, z, h) -> size at a point (≥ h)
+                # a shape may grade the mesh: mesh_size(x, y, z, h) -> size at a point (≥ h, or
+                # ≥ min_mesh_size(h) if the shape has one)
                 graded = getattr(shape, "mesh_size", None)
-                gmsh.option.setNumber("Mesh.MeshSizeMin", h)
+                finest = getattr(shape, "min_mesh_size", None)
+                gmsh.option.setNumber("Mesh.MeshSizeMin", h if graded is None or finest is None else float(finest(h)))
                 gmsh.option.setNumber("Mesh.MeshSizeMax", h if graded is None else float(shape.max_mesh_size(h)))
                 if graded is not None:
                     gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
