@@ -170,18 +170,19 @@ def test_tip_refinement_size_field_and_mesh():
         near = np.array([shape.tip_distance(x, z) for x, z in c[:, [0, 2]]]) < 3.0
         i, j = np.triu_indices(4, 1)                   # the six edges, projected on the xz plane
         edges = np.linalg.norm((v[:, i] - v[:, j])[:, :, [0, 2]], axis=2)
-        longest = edges.max(axis=1)
-        return near.sum(), float(longest.min()), float(longest[near].mean())
+        return near.sum(), float(edges.max(axis=1)[near].mean())
 
-    n1, _, s1 = roof_cells(slab, 8.0)
-    n2, _, s2 = roof_cells(slab, 4.0)
+    n1, s1 = roof_cells(slab, 8.0)
+    n2, s2 = roof_cells(slab, 4.0)
     assert abs(n1 - n2) < 0.1 * n2 and abs(s1 - s2) < 0.05 * s2
     assert abs(s1 - 1.0) < 0.1 and abs(s2 - 1.0) < 0.1              # the longest in-plane edge ≈ tip size
-    _, _, plain = roof_cells(NotchedSlab(440.0, 10.0, 100.0, span=400.0), 8.0)
+    _, plain = roof_cells(NotchedSlab(440.0, 10.0, 100.0, span=400.0), 8.0)
     assert plain > 4.0
 
 
 def test_tip_options_are_checked_before_any_work(capsys):
+    """A negative ``--tip-size`` or ``--tip-radius``, or ``--tip-size`` outside the notched case:
+    one line naming both options and the range, exit status 2, before the RVE is built."""
     import pytest
     from bench_fe2_regularization import main
 
