@@ -195,8 +195,9 @@ class StripBeam(Prism):
 @dataclass(frozen=True)
 class NotchedSlab(StripBeam):
     """A notched beam meshed as a slab one cell thick: the outline in the xz plane (with a slot
-    ``notch_width`` wide and ``notch_depth`` deep from the bottom at mid-span, and the strip
-    ends as points of the outline) is extruded over ly in one layer of elements."""
+    ``notch_width`` wide and ``notch_depth`` deep from the bottom at mid-span, none if the depth
+    is 0, and the strip ends as points of the outline) is extruded over ly in one layer of
+    elements."""
 
     notch_depth: float = 50.0
     notch_width: float = 2.0
@@ -234,9 +235,9 @@ class NotchedSlab(StripBeam):
         xm, a, w, s = 0.5 * self.lx, self.notch_depth, self.notch_width, self.strip
         st = self.strips()
         xl, xr = st["support_left"][0], st["support_right"][0]
-        outline = [(0.0, 0.0), (xl - s / 2, 0.0), (xl + s / 2, 0.0), (xm - w / 2, 0.0), (xm - w / 2, a),
-                   (xm + w / 2, a), (xm + w / 2, 0.0), (xr - s / 2, 0.0), (xr + s / 2, 0.0), (self.lx, 0.0),
-                   (self.lx, self.lz), (xm + s / 2, self.lz), (xm - s / 2, self.lz), (0.0, self.lz)]
+        slot = [(xm - w / 2, 0.0), (xm - w / 2, a), (xm + w / 2, a), (xm + w / 2, 0.0)] if a > 0.0 else []
+        outline = [(0.0, 0.0), (xl - s / 2, 0.0), (xl + s / 2, 0.0), *slot, (xr - s / 2, 0.0), (xr + s / 2, 0.0),
+                   (self.lx, 0.0), (self.lx, self.lz), (xm + s / 2, self.lz), (xm - s / 2, self.lz), (0.0, self.lz)]
         pts = [occ.addPoint(x, 0.0, z) for x, z in outline]
         lines = [occ.addLine(pts[i], pts[(i + 1) % len(pts)]) for i in range(len(pts))]
         face = occ.addPlaneSurface([occ.addCurveLoop(lines)])
@@ -244,7 +245,9 @@ class NotchedSlab(StripBeam):
         if self.column > 0.0:        # cut the face along the sides and the base of the column
             c = 0.5 * self.column
             q = [occ.addPoint(x, 0.0, z) for x, z in ((xm - c, a), (xm + c, a), (xm + c, self.lz), (xm - c, self.lz))]
-            cuts = [occ.addLine(q[0], q[3]), occ.addLine(q[1], q[2]), occ.addLine(q[0], q[1])]
+            cuts = [occ.addLine(q[0], q[3]), occ.addLine(q[1], q[2])]
+            if a > 0.0:                  # without a notch the column's base is the bottom face
+                cuts.append(occ.addLine(q[0], q[1]))
             out, _ = occ.fragment([(2, face)], [(1, t) for t in cuts])
             faces = [(d, t) for d, t in out if d == 2]
         out = occ.extrude(faces, 0.0, self.ly, 0.0, numElements=[1])
@@ -771,7 +774,7 @@ def main(argv=None):
                          "bisecting it")
     ap.add_argument("--dump-failure", type=Path, default=None, metavar="FILE",
                     help="pickle the committed state and target strain of the first RVE that fails (debugging)")
-    ap.add_argument("--notch-depth", type=float, default=50.0, help="notched: notch depth, mm")
+    ap.add_argument("--notch-depth", type=float, default=50.0, help="notched: notch depth, mm (0: an unnotched slab)")
     ap.add_argument("--notch-width", type=float, default=2.0, help="notched: notch width, mm")
     ap.add_argument("--zone", type=float, default=60.0, help="notched: width of the mid-span zone meshed at h, mm")
     ap.add_argument("--outer-size", type=float, default=12.5,
@@ -833,9 +836,13 @@ def main(argv=None):
     if not args.elastic_near_load >= 0.0 or (args.elastic_near_load > 0.0 and args.concrete != "rankine_damage"):
         ap.error(f"--elastic-near-load = {args.elastic_near_load:g}: must be ≥ 0 mm, and > 0 only with "
                  f"--concrete rankine_damage")
-    if not (args.tip_size >= 0.0 and args.tip_radius >= 0.0) or (args.tip_size > 0.0 and args.case != "notched"):
+    if args.case == "notched" and not (0.0 <= args.notch_depth < args.size[2] and 0.0 < args.notch_width < args.zone):
+        ap.error(f"--notch-depth = {args.notch_depth:g}, --notch-width = {args.notch_width:g}: the depth must lie in "
+                 f"[0, {args.size[2]:g}) mm (0: no notch) and the width in (0, --zone = {args.zone:g}) mm")
+    if not (args.tip_size >= 0.0 and args.tip_radius >= 0.0) or (
+            args.tip_size > 0.0 and (args.case != "notched" or args.notch_depth == 0.0)):
         ap.error(f"--tip-size = {args.tip_size:g}, --tip-radius = {args.tip_radius:g}: must be ≥ 0 mm, and "
-                 f"--tip-size > 0 only with --case notched")
+                 f"--tip-size > 0 only with --case notched and a notch (--notch-depth > 0)")
     if args.switch_at_kappa is not None and not (0.0 < args.switch_at_kappa <= 1.0 and args.concrete == "rankine_damage"):
         ap.error(f"--switch-at-kappa = {args.switch_at_kappa:g}: must lie in (0, 1], and only with --concrete "
                  f"rankine_damage")

@@ -181,15 +181,56 @@ def test_tip_refinement_size_field_and_mesh():
 
 
 def test_tip_options_are_checked_before_any_work(capsys):
-    """A negative ``--tip-size`` or ``--tip-radius``, or ``--tip-size`` outside the notched case:
+    """A negative ``--tip-size`` or ``--tip-radius``, or ``--tip-size`` outside the notched case
+    or on an unnotched slab:
     one line naming both options and the range, exit status 2, before the RVE is built."""
     import pytest
     from bench_fe2_regularization import main
 
     for argv in (["--case", "notched", "--tip-size", "-1"], ["--case", "bending", "--tip-size", "1"],
-                 ["--case", "notched", "--tip-radius", "-2"]):
+                 ["--case", "notched", "--tip-radius", "-2"],
+                 ["--case", "notched", "--notch-depth", "0", "--tip-size", "1"]):
         with pytest.raises(SystemExit) as exc:
             main(argv)
         assert exc.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()[-1]
         assert "--tip-size" in err and "≥ 0 mm" in err
+
+
+def test_unnotched_slab_volume_and_column():
+    """``--notch-depth 0``: the slab has no slot (its volume is lx ly lz, the notched slab's is
+    2 mm × 50 mm × ly less, both to 1e-9), and with ``--aligned`` the column's sides are still
+    mesh faces: no cell straddles x = 220 ± h/2."""
+    from bench_fe2_regularization import NotchedSlab
+    from hcg_fe2.fe2.mesh import build_macro_mesh
+    from hcg_fe2.fe2.reinforcement import owned_cell_vertices
+
+    def volume(v):
+        return float(np.abs(np.linalg.det(v[:, 1:] - v[:, :1])).sum() / 6.0)
+
+    full = 440.0 * 10.0 * 100.0
+    for depth, expected in ((0.0, full), (50.0, full - 2.0 * 50.0 * 10.0)):
+        v = owned_cell_vertices(build_macro_mesh(NotchedSlab(440.0, 10.0, 100.0, span=400.0, notch_depth=depth), 10.0))
+        assert abs(volume(v) - expected) < 1e-9 * full
+    h = 8.0
+    v = owned_cell_vertices(build_macro_mesh(
+        NotchedSlab(440.0, 10.0, 100.0, span=400.0, notch_depth=0.0, column=h), h))
+    assert abs(volume(v) - full) < 1e-9 * full
+    for side in (220.0 - h / 2, 220.0 + h / 2):
+        x = v[:, :, 0]
+        assert not np.any((x.min(axis=1) < side - 1e-9) & (x.max(axis=1) > side + 1e-9))
+
+
+def test_notch_options_are_checked_before_any_work(capsys):
+    """A negative notch depth, one through the whole slab, or a notch width outside (0, zone):
+    one line naming both options and the allowed ranges, exit status 2, before the RVE is built."""
+    import pytest
+    from bench_fe2_regularization import main
+
+    for argv in (["--notch-depth", "-1"], ["--notch-depth", "100"], ["--notch-width", "0"],
+                 ["--notch-width", "70"]):
+        with pytest.raises(SystemExit) as exc:
+            main(["--case", "notched", *argv])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert "--notch-depth" in err and "--notch-width" in err and "[0, 100) mm" in err
