@@ -408,6 +408,45 @@ def test_forward_euler_scheme_converges_to_newton_and_carries_its_residual(prism
         NewtonOptions.from_dict({"scheme": "forward_euler", "corrections": 0})
 
 
+def test_forward_euler_cuts_back_corrections_that_run_away(prism):
+    """``scheme = "forward_euler"`` with two corrections, the second one overshot on purpose in
+    the first attempt: × 4 raises the residual but leaves it below the one the increment
+    started from, and the increment is accepted as it is (no cut-back); × 10⁴ leaves it above
+    the start, so the attempt fails as diverged and the increment is cut back once, after which
+    the run ends where the same scheme with half the increment does (1e-12)."""
+    make, bcs, _ = _hardening_reference(prism)
+    options = NewtonOptions(scheme="forward_euler", corrections=2, rtol=1e-12, atol=1e-10)
+    half = MacroProblem(prism, make, bcs)
+    IncrementalSolver(half, options, StepOptions(grow_factor=1.0)).advance_to(0.5, nominal_increment=0.25)
+    for factor in (4.0, 1e4):
+        a = MacroProblem(prism, make, bcs)
+        calls = {"n": 0}
+        orig = a.solve_correction
+
+        def correction(orig=orig, calls=calls, a=a, factor=factor):
+            calls["n"] += 1
+            du = orig()
+            if calls["n"] == 2:                      # the second correction of the first attempt
+                a.u.vector.axpy(1.0 - factor, a.du)
+                a.du.scale(factor)
+                a.u.x.scatter_forward()
+                du *= factor
+            return du
+
+        a.solve_correction = correction
+        s = IncrementalSolver(a, options, StepOptions(grow_factor=1.0))
+        s.advance_to(0.5, nominal_increment=0.5)
+        r = s.records[0].residuals
+        print(f"second correction × {factor:g}: cut-backs {s.total_cutbacks}, residuals "
+              + " ".join(f"{x:.2e}" for x in r))
+        if factor == 4.0:
+            assert s.total_cutbacks == 0 and r[1] < r[2] < r[0], r
+        else:
+            assert s.total_cutbacks == 1 and len(s.records) == 2
+            d = np.abs(a.u.x.array - half.u.x.array).max() / np.abs(half.u.x.array).max()
+            assert d < 1e-12, d
+
+
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
     """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
     state is untouched, and the retried (halved) increments give bitwise the direct result."""

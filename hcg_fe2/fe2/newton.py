@@ -14,8 +14,9 @@ Owns the nonlinear solution strategy of docs/fe2.md, 'Newton with cut-backs', on
   too many iterations end the attempt. Observed convergence orders
   ``log(r_{k+1}/r_k)/log(r_k/r_{k−1})`` are recorded.
   With ``scheme = "forward_euler"`` the attempt takes a fixed number of corrections (the first
-  with the committed tangent and out-of-balance force) and is accepted after them; the residual
-  left is carried into the next increment.
+  with the committed tangent and out-of-balance force) and is accepted after them unless
+  further corrections left it further out of balance than it started; the residual left is
+  carried into the next increment.
 * :class:`IncrementalSolver` — load stepping: a failed attempt restores the committed state
   (``problem.restore()``: material ``revert()`` and u back) and retries with the increment
   multiplied by ``cutback_factor``; after easy steps the increment grows back towards the
@@ -78,7 +79,9 @@ class NewtonOptions:
             committed state and the committed state's out-of-balance force in the right-hand
             side (forward Euler with equilibrium correction), the others Newton corrections;
             the increment is accepted after them (earlier once the residual is within
-            rtol/atol; stol is not used) when every Gauss point reaches its strain, and the
+            rtol/atol; stol is not used) when every Gauss point reaches its strain and, with
+            more than one correction, the residual left is not above the one the increment
+            started from (else "diverged": the increment is cut back), and the
             residual left is recorded and carried into the next increment (docs/fe2.md,
             "Forward Euler with equilibrium correction").
             max_iterations, line_search and material_backtracks are not used (a material
@@ -227,6 +230,10 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
         if euler and k == options.corrections:
             if not bc_ok:
                 return NewtonResult(False, k, residuals, increments, [], "prescribed values not reached")
+            if k >= 2 and not r <= residuals[0]:
+                # the further (Newton) corrections left the increment further out of balance than
+                # it started (load increment and carried residual): diverged, cut back
+                return NewtonResult(False, k, residuals, increments, [], "diverged")
             return NewtonResult(True, k, residuals, increments, [], "accepted")
         if k == n_iter:
             break
