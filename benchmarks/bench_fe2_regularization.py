@@ -25,7 +25,8 @@ adaptive activation:
   that are wide in x and one cell thick in y, so the crack band width must be the cells'
   extent along the crack normal: ``--band-width projected``. Only the cells near the ligament
   leave the elastic range, so the RVE count grows like 1/h, not 1/h³. The slab is thinner than
-  its RVE: like the bar, a numerical check of the regularization.
+  its RVE: like the bar, a numerical check of the regularization. ``--notch-depth 0`` gives
+  the same slab without the slot (an unnotched beam whose mesh grows like 1/h as well).
 
 Prints per run: cells, active RVEs, increments, peak load, displacement at the peak, external
 work ∫F du and the RVE dissipation Σ_cells D V (to the last converged increment, also printed:
