@@ -328,6 +328,25 @@ def test_material_backtracking_converges_without_cutback(prism):
         NewtonOptions.from_dict({"material_backtracks": -1})
 
 
+def _overshoot_second_correction(problem, factor):
+    """Make the second linear solve of ``problem`` (from now on) overshoot: its correction is
+    applied ``factor`` times."""
+    calls = {"n": 0}
+    orig = problem.solve_correction
+
+    def overshooting():
+        calls["n"] += 1
+        du = orig()
+        if calls["n"] == 2:
+            problem.u.vector.axpy(1.0 - factor, problem.du)
+            problem.du.scale(factor)
+            problem.u.x.scatter_forward()
+            du *= factor
+        return du
+
+    problem.solve_correction = overshooting
+
+
 def test_line_search_halves_a_correction_that_raises_the_residual(prism):
     """``newton.line_search``: a correction that raises the free residual (here the second one,
     overshot 4× on purpose) is halved until the residual falls below the one before it, so the
@@ -337,20 +356,7 @@ def test_line_search_halves_a_correction_that_raises_the_residual(prism):
     make, bcs, ref = _hardening_reference(prism)
     for searches in (0, 4):
         a = MacroProblem(prism, make, bcs)
-        calls = {"n": 0}
-        orig = a.solve_correction
-
-        def overshooting(orig=orig, calls=calls, a=a):
-            calls["n"] += 1
-            du = orig()
-            if calls["n"] == 2:            # the second correction of the first increment, × 4
-                a.u.vector.axpy(-3.0, a.du)
-                a.du.scale(4.0)
-                a.u.x.scatter_forward()
-                du *= 4.0
-            return du
-
-        a.solve_correction = overshooting
+        _overshoot_second_correction(a, 4.0)     # the second correction of the first increment
         s = IncrementalSolver(a, NewtonOptions(rtol=1e-12, atol=1e-10, line_search=searches),
                               StepOptions(grow_factor=1.0))
         s.advance_to(1.0, nominal_increment=0.5)
@@ -420,20 +426,7 @@ def test_forward_euler_cuts_back_corrections_that_run_away(prism):
     IncrementalSolver(half, options, StepOptions(grow_factor=1.0)).advance_to(0.5, nominal_increment=0.25)
     for factor in (4.0, 1e4):
         a = MacroProblem(prism, make, bcs)
-        calls = {"n": 0}
-        orig = a.solve_correction
-
-        def correction(orig=orig, calls=calls, a=a, factor=factor):
-            calls["n"] += 1
-            du = orig()
-            if calls["n"] == 2:                      # the second correction of the first attempt
-                a.u.vector.axpy(1.0 - factor, a.du)
-                a.du.scale(factor)
-                a.u.x.scatter_forward()
-                du *= factor
-            return du
-
-        a.solve_correction = correction
+        _overshoot_second_correction(a, factor)  # the second correction of the first attempt
         s = IncrementalSolver(a, options, StepOptions(grow_factor=1.0))
         s.advance_to(0.5, nominal_increment=0.5)
         r = s.records[0].residuals
