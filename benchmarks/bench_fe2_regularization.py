@@ -122,6 +122,22 @@ the support strips' clamping moments at the peak::
 3 mm, growing with slope 1/2 beyond), so that h, h/2, h/4 resolve the notch tip alike; add it to
 the command above.
 
+``--ligament-history MM`` records, per increment, the committed strain, stress and band flag of
+the cells within MM of the mid-span plane (``OUT/ligament_history_h*.npz``, any concrete);
+``--replay FILE`` then drives the continuum through those strains and prints the section moment
+of the recorded cells from both stress sets (what the continuum answers to FE²'s own strain
+histories); ``--rankine-crack fixed`` swaps the continuum's isotropic damage for a fixed smeared
+crack with the same curve and full shear retention (a stress-locking probe), in runs and
+replays::
+
+    mpirun --allow-run-as-root -n 2 .venv/bin/python -m mpi4py benchmarks/bench_fe2_regularization.py \
+        --case notched --steps 60 --delta 0.15 --max-cuts 8 --stagnation-tolerance 1e-3 --band-tolerance 1e-4 \
+        --scheme forward_euler --corrections 2 --newton-retry --no-keep-factorization --element-sizes H \
+        --regularizations crack_band_post_peak --band-width projected --band-switch bifurcation \
+        --ligament-history 10 --out results/lh_fe2_hH_c2
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --band-tolerance 1e-8 \
+        --band-switch bifurcation [--rankine-crack fixed] --replay results/lh_fe2_hH_c2/ligament_history_hH.npz
+
 and FE² with the bifurcation switch, forward Euler to u = 0.15 mm, one process per mesh::
 
     .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --steps 60 --delta 0.15 \
@@ -151,7 +167,7 @@ from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
 from hcg_fe2.fe2.regularization import BAND_SWITCH, BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial
-from hcg_fe2.fe2.analytic_materials import RankineDamage, isotropic_tangent
+from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, RankineDamage, isotropic_tangent
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.cg.calibration import History, rve_response
 from hcg_fe2.geometry.mix import get_mix
@@ -437,12 +453,13 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     WeakenedRVEMaterial.dump_path = args.dump_failure
 
     centroids = vertices.mean(axis=1)
+    vol_all = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
     elastic = (near_load_strip(centroids, args.size, args.strip, args.elastic_near_load)
                if args.elastic_near_load > 0.0 else None)
 
     def factory(n, gi):
         if args.concrete == "rankine_damage":      # the local continuum with the RVE's tensile curve
-            m = ZonedRankineDamage(*args.rankine, n, gi, elastic=elastic)
+            m = continuum_material(args.rankine_crack, args.rankine, n, gi, elastic)
             if not post_peak:
                 return m
             return KappaSwitchBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
@@ -469,6 +486,11 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     rows = [(0.0, 0.0)]
     left = [0.0]    # largest free residual an accepted increment left (N)
     at_peak = {}    # --peak-fields: the committed state of the increment with the largest load
+    # --ligament-history: the cells within MM of the mid-span plane, their committed strain,
+    # stress and band flag per increment
+    lig = (np.flatnonzero(np.abs(centroids[:, 0] - 0.5 * args.size[0]) <= args.ligament_history)
+           if args.ligament_history > 0.0 else np.zeros(0, int))
+    lig_rows = []
 
     def on_step(rec):
         R = p.reactions()
@@ -477,6 +499,10 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         if args.peak_fields and f > max(r[1] for r in rows):
             at_peak.clear()
             at_peak.update(p.material.state(), u=u, F=f)
+        if args.ligament_history > 0.0:
+            st = p.material.state()
+            lig_rows.append((u, f, np.array(st["Strain"])[lig], np.array(st["Stress"])[lig],
+                             np.asarray(st.get("band", np.zeros(vol_all.size)), bool)[lig]))
         rows.append((u, f))
         if beam:
             M = p.reaction_moments(centres)
@@ -518,6 +544,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
     if at_peak:
         save_peak_fields(args, h, at_peak, centroids, vol, comm)
+    if args.ligament_history > 0.0:
+        save_ligament_history(args, h, lig_rows, vertices[lig], p.material.global_index[lig], comm)
     diss = comm.allreduce(float(np.sum(fields.get("rve_dissipation_density_MPa", np.zeros(vol.size)) * vol)))
     active = comm.allreduce(int(np.sum(fields.get("active", np.zeros(vol.size)))))
     switched = comm.allreduce(int(np.sum(fields.get("crack_band", np.zeros(vol.size)))))
@@ -552,6 +580,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
                comm.allreduce(float(band.max()) if band.size else 0.0, op=MPI.MAX)]
     return {"element_size": h, "regularization": regularization, "concrete": args.concrete,
             "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
+            "rankine_crack": args.rankine_crack if args.concrete == "rankine_damage" else "",
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
@@ -587,6 +616,98 @@ def save_peak_fields(args, h, st, centroids, vol, comm):
     for r in prof:
         print(f"    {r[0]:6.1f}  {r[1]:9.3f}  {1e3 * r[2]:10.3f} / {1e3 * r[3]:8.3f}  {r[4]:10.1f} / {r[5]:6.1f}  {r[6]:6.0f}",
               flush=True)
+
+
+def save_ligament_history(args, h, rows, vertices, global_index, comm):
+    """Gather the ``--ligament-history`` record to rank 0 and write ``OUT/ligament_history_h{h}.npz``:
+    per recorded cell its vertices (k, 4, 3) and global index, per accepted increment u, F and the
+    committed macro strain, stress (T, k, 6) and band flag (T, k) of every cell."""
+    local = {"vertices": vertices, "global_index": np.asarray(global_index),
+             "strain": np.array([r[2] for r in rows]).reshape(len(rows), -1, 6),
+             "stress": np.array([r[3] for r in rows]).reshape(len(rows), -1, 6),
+             "band": np.array([r[4] for r in rows]).reshape(len(rows), -1)}
+    parts = comm.gather(local, root=0)
+    if comm.rank != 0:
+        return
+    axis = {"vertices": 0, "global_index": 0, "strain": 1, "stress": 1, "band": 1}
+    f = {k: np.concatenate([q[k] for q in parts], axis=axis[k]) for k in local}
+    order = np.argsort(f["global_index"])           # partition-independent order
+    f = {k: np.take(v, order, axis=axis[k]) for k, v in f.items()}
+    f.update(u=np.array([r[0] for r in rows]), F=np.array([r[1] for r in rows]), thickness=args.size[1],
+             window=args.ligament_history, x_mid=0.5 * args.size[0], element_size=h, concrete=args.concrete)
+    path = Path(args.out) / f"ligament_history_h{h:g}.npz"
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **f)
+    tmp.replace(path)
+
+
+def continuum_material(crack, rankine, n, global_index, elastic=None):
+    """The local continuum with the RVE's tension curve ``rankine`` (E, ν, strains, stresses):
+    ``crack = "isotropic"`` the Rankine damage (:class:`ZonedRankineDamage`, ``elastic`` its cells
+    kept elastic), ``"fixed"`` the fixed smeared crack with full shear retention
+    (:class:`~hcg_fe2.fe2.analytic_materials.FixedSmearedCrack`)."""
+    if crack == "fixed":
+        return FixedSmearedCrack(*rankine, n, global_index)
+    return ZonedRankineDamage(*rankine, n, global_index, elastic=elastic)
+
+
+def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isotropic"):
+    """Drive the Rankine continuum (``crack``: :func:`continuum_material`) in its post-peak band (:class:`KappaSwitchBand`, the cells'
+    own vertices for the projected band width) through the committed macro strains of a
+    ``--ligament-history`` record, increment by increment; returns (stress (T, k, 6), band
+    (T, k)) — what the continuum answers to the same strain histories."""
+    verts = np.asarray(record["vertices"], float)
+    k = verts.shape[0]
+    m = KappaSwitchBand(continuum_material(crack, rankine, k, np.asarray(record["global_index"])),
+                        tolerance=tolerance, cell_vertices=verts, box_length=box_length, switch=switch)
+    stress, band = [], []
+    for e in np.asarray(record["strain"], float):
+        r = m.update(e)
+        if not np.all(r.ok):
+            raise SystemExit(f"--replay: the continuum failed at {int(np.sum(~np.asarray(r.ok)))} cell(s) "
+                             f"in increment {len(stress) + 1}")
+        m.advance()
+        stress.append(np.array(r.stress))
+        band.append(np.asarray(m.state()["band"], bool).copy())
+    return np.array(stress), np.array(band)
+
+
+def section_resultants(record, stress):
+    """(T, 2): normal force N = Σ σxx V / w (N) and moment M = −Σ σxx z V / w (N·mm, positive
+    when the bottom is in tension) of the recorded cells (window w = 2 × the recorded half-width,
+    V the cell volume), per increment: the mid-span section smeared over the window, an estimate
+    biased alike for any stresses on the same cells, so two materials compare through it."""
+    v = np.asarray(record["vertices"], float)
+    V = np.abs(np.linalg.det(v[:, 1:] - v[:, :1])) / 6.0
+    z = v.mean(axis=1)[:, 2]
+    w = 2.0 * float(record["window"])
+    sxx = np.asarray(stress)[..., 0]
+    return np.stack([sxx @ V / w, -(sxx @ (z * V)) / w], axis=-1)
+
+
+def replay(args, spec):
+    """``--replay FILE``: the continuum along the recorded strains of an FE² run; prints per
+    increment the load, the section moment of the recorded cells from the FE² stresses and
+    from the continuum's, their ratio and both band counts."""
+    rankine = rankine_parameters(spec, prepeak=args.rankine_prepeak)
+    for path in args.replay:
+        rec = dict(np.load(path))
+        cont, band = replay_continuum(rec, rankine, spec.box_length, args.band_tolerance, args.band_switch,
+                                      args.rankine_crack)
+        a, b = section_resultants(rec, rec["stress"]), section_resultants(rec, cont)
+        k = int(np.argmax(rec["F"]))
+        print(f"{path}: {rec['strain'].shape[1]} cells within {float(rec['window']):g} mm of mid-span, "
+              f"{rec['strain'].shape[0]} increments, recorded peak {rec['F'][k]:.1f} N at u = {rec['u'][k]:.4f} mm\n"
+              "      u (mm)    F (N)   M recorded   M continuum (N·mm)   ratio   band cells recorded / continuum", flush=True)
+        for j in range(rec["u"].size):
+            if j % 4 == 3 or j == k:
+                print(f"    {rec['u'][j]:8.4f} {rec['F'][j]:8.1f} {a[j, 1]:12.1f} {b[j, 1]:12.1f} {b[j, 1] / a[j, 1]:10.3f}"
+                      f"   {int(rec['band'][j].sum()):6d} / {int(band[j].sum()):d}" + ("   (peak)" if j == k else ""),
+                      flush=True)
+        out = Path(path).with_name(Path(path).stem + "_replay.npz")
+        tmp = out.with_suffix(".tmp.npz")
+        np.savez(tmp, stress=cont, band=band, moment_recorded=a[:, 1], moment_continuum=b[:, 1])
+        tmp.replace(out)
 
 
 def rankine_parameters(spec, max_strain=1.2e-3, increments=240, prepeak="rve"):
@@ -664,7 +785,8 @@ def plot(results, path, title):
                 label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
                       + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
-                      + (", Rankine continuum" if rk else "")
+                      + ((", fixed-crack continuum" if r.get("rankine_crack") == "fixed" else ", Rankine continuum")
+                         if rk else "")
                       + (f", {r['rankine_prepeak']} pre-peak" if rk and r.get("rankine_prepeak") not in (None, "", "rve")
                          else ""))
     ax.set_xlabel("displacement of the loaded face u [mm]")
@@ -709,7 +831,8 @@ def merge(args):
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
     for key in sorted({_variant(r) for r in results}):
-        mat, reg, switch, pre = key
+        mat, reg, switch, pre, crack = key
+        pre = ", ".join(x for x in (pre, "fixed crack" if crack == "fixed" else "") if x)
         rs = [r for r in results if _variant(r) == key]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
@@ -728,9 +851,10 @@ def _concrete(r) -> str:
 
 
 def _variant(r) -> tuple:
-    """(concrete, regularization, band switch, Rankine pre-peak) of a run record: the runs whose
-    mesh spread is compared."""
-    return _concrete(r), r["regularization"], r.get("band_switch") or "", r.get("rankine_prepeak") or ""
+    """(concrete, regularization, band switch, Rankine pre-peak, crack model) of a run record: the
+    runs whose mesh spread is compared."""
+    return (_concrete(r), r["regularization"], r.get("band_switch") or "", r.get("rankine_prepeak") or "",
+            r.get("rankine_crack") or "")
 
 
 def work_until(curve, u_end):
@@ -818,6 +942,17 @@ def main(argv=None):
     ap.add_argument("--peak-fields", action="store_true",
                     help="rankine_damage: write the state at the peak load (OUT/peak_fields_h*.npz) and print the "
                          "mid-span section (stress, opening, extent of the damaged zone per height)")
+    ap.add_argument("--rankine-crack", choices=("isotropic", "fixed"), default="isotropic",
+                    help="rankine_damage (and --replay): isotropic damage, or a fixed smeared crack with the same "
+                         "curve that keeps the stiffness along and across its plane (full shear retention: a "
+                         "stress-locking probe)")
+    ap.add_argument("--ligament-history", type=float, default=0.0, metavar="MM",
+                    help="notched/bending: record the committed strain, stress and band flag of the cells whose "
+                         "centroid lies within MM of the mid-span plane, per increment (OUT/ligament_history_h*.npz)")
+    ap.add_argument("--replay", nargs="+", default=None, type=Path, metavar="FILE",
+                    help="no runs: drive the Rankine continuum (--rankine-prepeak, --band-switch, --band-tolerance) "
+                         "through the recorded strains of these --ligament-history files and compare the section "
+                         "moments (writes FILE's stem + _replay.npz)")
     ap.add_argument("--rankine-prepeak", choices=("rve", "linear", "bilinear"), default="rve",
                     help="rankine_damage: the RVE's curve as it is; linear up to its peak stress (the post-peak "
                          "branch moved to start there, i.e. no inelastic strain before the peak); or bilinear (elastic, "
@@ -849,9 +984,19 @@ def main(argv=None):
                  f"rankine_damage")
     if args.peak_fields and args.concrete != "rankine_damage":
         ap.error("--peak-fields: only with --concrete rankine_damage")
+    if args.rankine_crack == "fixed" and not ((args.concrete == "rankine_damage" or args.replay) and
+                                              not args.peak_fields and args.elastic_near_load == 0.0):
+        ap.error("--rankine-crack fixed: only with --concrete rankine_damage or --replay, and without "
+                 "--peak-fields and --elastic-near-load")
     if args.concrete == "rankine_damage" and (args.case == "tension" or "crack_band" in args.regularizations):
         ap.error("--concrete rankine_damage: only --case notched/bending with --regularizations none "
                  "and/or crack_band_post_peak")
+    if not args.ligament_history >= 0.0 or (args.ligament_history > 0.0 and args.case == "tension"):
+        ap.error(f"--ligament-history = {args.ligament_history:g}: must be ≥ 0 mm, and > 0 only with --case "
+                 f"notched or bending")
+    for f in args.replay or ():
+        if not f.is_file():
+            ap.error(f"--replay: no file {f}")
     comm = MPI.COMM_WORLD
     setup_logging(args.log_level, comm)
     spec = RVESpec(mix=get_mix("benchmark"), material=get_material("A"), box_length=args.box_length, seed=1,
@@ -860,6 +1005,8 @@ def main(argv=None):
                                                      "newton_retry": args.newton_retry,
                                                      "keep_factorization": not args.no_keep_factorization})
     RVELibrary(spec).realization(spec.seed)
+    if args.replay:
+        return replay(args, spec)
     if args.concrete == "rankine_damage":
         args.rankine = rankine_parameters(spec, prepeak=args.rankine_prepeak)
         args.kappa_peak = float(args.rankine[2][int(np.argmax(args.rankine[3]))])

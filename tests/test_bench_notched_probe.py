@@ -234,3 +234,63 @@ def test_notch_options_are_checked_before_any_work(capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()[-1]
         assert "--notch-depth" in err and "--notch-width" in err and "[0, 100) mm" in err
+
+
+#: two flat cells of the slab (10 mm thick in y), 4 and 8 mm wide in x, 5 mm high: volumes 100/3 and
+#: 200/3 mm³, centroids at z = 61.25 and 71.25 mm
+_CELLS = np.array([[[218.0, 0.0, 60.0], [222.0, 0.0, 60.0], [220.0, 10.0, 60.0], [220.0, 0.0, 65.0]],
+                   [[218.0, 0.0, 70.0], [226.0, 0.0, 70.0], [220.0, 10.0, 70.0], [220.0, 0.0, 75.0]]])
+
+
+def test_replay_of_a_continuum_record_answers_the_recorded_stresses():
+    """``--replay`` drives the band over the Rankine continuum through the recorded strains: a
+    record made by that same material (tension with a growing shear, past the peak, one cell
+    switching) comes back with its own stresses and band flags to round-off."""
+    from bench_fe2_regularization import KappaSwitchBand, ZonedRankineDamage, replay_continuum
+
+    gi = np.array([7, 3])
+    m = KappaSwitchBand(ZonedRankineDamage(*CURVE, 2, gi), tolerance=1e-10, cell_vertices=_CELLS,
+                        box_length=48.0, switch="bifurcation")
+    strain, stress, band = [], [], []
+    for t in np.linspace(0.0, 1.0, 41)[1:]:
+        e = np.zeros((2, 6))
+        e[:, 0] = [4e-4 * t, 1.5e-4 * t]           # the first cell past its peak, the second not
+        e[:, 4] = 1e-4 * t ** 2
+        r = m.update(e)
+        assert np.all(r.ok)
+        m.advance()
+        strain.append(e)
+        stress.append(np.array(r.stress))
+        band.append(np.asarray(m.state()["band"], bool).copy())
+    record = {"vertices": _CELLS, "global_index": gi, "strain": np.array(strain)}
+    s, b = replay_continuum(record, CURVE, 48.0, 1e-10, "bifurcation")
+    np.testing.assert_allclose(s, np.array(stress), rtol=0.0, atol=1e-12)
+    np.testing.assert_array_equal(b, np.array(band))
+    assert b[-1].tolist() == [True, False]
+
+
+def test_section_resultants_of_constructed_stresses():
+    """N = Σ σxx V / w and M = −Σ σxx z V / w over the window w = 2 × 5 mm: σxx = 2 and −1 MPa on
+    the cells of 100/3 and 200/3 mm³ at z = 61.25 and 71.25 mm give N = 0 and
+    M = −(2 · 61.25 · 100/3 − 71.25 · 200/3)/10 = 200/3 N·mm."""
+    from bench_fe2_regularization import section_resultants
+
+    stress = np.zeros((1, 2, 6))
+    stress[0, :, 0] = [2.0, -1.0]
+    r = section_resultants({"vertices": _CELLS, "window": 5.0}, stress)[0]
+    np.testing.assert_allclose(r, [0.0, 200.0 / 3.0], rtol=1e-12, atol=1e-12)
+
+
+def test_history_options_are_checked_before_any_work(capsys, tmp_path):
+    """``--ligament-history`` below 0 or on the tension bar, and ``--replay`` of a missing file:
+    one line naming the option, exit status 2, before the RVE is built."""
+    import pytest
+    from bench_fe2_regularization import main
+
+    for argv, name in ((["--case", "notched", "--ligament-history", "-1"], "--ligament-history = -1"),
+                       (["--case", "tension", "--ligament-history", "5"], "--ligament-history = 5"),
+                       (["--replay", str(tmp_path / "none.npz")], "--replay: no file")):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert name in capsys.readouterr().err.strip().splitlines()[-1]

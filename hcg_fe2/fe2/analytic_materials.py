@@ -5,10 +5,11 @@ Implementations of the contract of ``hcg_fe2.fe2.material``: :class:`IsotropicEl
 :class:`LDPMHomogenizedElastic` (a constant 6 × 6 tensor, e.g. the condensed elastic tangent of a
 periodic RVE: :func:`hcg_fe2.fe2.rve_material.homogenized_elastic_material`),
 :class:`DamageHardening` (a small history-dependent test model with a consistent non-symmetric
-tangent, used where an RVE would be too slow for a unit test) and :class:`RankineDamage` (a local
+tangent, used where an RVE would be too slow for a unit test), :class:`RankineDamage` (a local
 softening continuum with a tabulated uniaxial curve, e.g. an RVE's: the reference against which
-the macro mesh and the crack band are checked without RVE solves). Mandel notation
-(``hcg_fe2.ldpm.mandel``).
+the macro mesh and the crack band are checked without RVE solves) and :class:`FixedSmearedCrack`
+(the same curve as a fixed smeared crack that keeps the stiffness along and across its plane).
+Mandel notation (``hcg_fe2.ldpm.mandel``).
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.fe2.material import GaussPointMaterial
 from hcg_fe2.ldpm.mandel import mandel_dyads, mandel_to_tensor_rows
 
-__all__ = ["isotropic_tangent", "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening", "RankineDamage"]
+__all__ = ["isotropic_tangent", "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening", "RankineDamage",
+           "FixedSmearedCrack"]
 
 
 def isotropic_tangent(E: float, nu: float) -> np.ndarray:
@@ -252,3 +254,137 @@ class RankineDamage(GaussPointMaterial):
 
     def cell_fields(self):
         return {"damage": self._damage(self._state["kappa"])[0]}
+
+
+class FixedSmearedCrack(RankineDamage):
+    """A fixed smeared crack with the uniaxial curve of :class:`RankineDamage` (Rots 1988).
+
+    Uncracked, the point is elastic. It cracks once the largest principal effective stress
+    ``σ̄₁`` of ``σ̄ = C ε`` reaches the curve's elastic limit ``f_el`` (the stress of its last
+    point on the elastic line); the normal n of the crack is then the principal direction of σ̄₁
+    and stays fixed. A cracked point carries the crack strain ``e n ⊗ n`` (e ≥ 0, the opening over
+    the point's length):
+
+        ``σ = C (ε − e N)``, N the Mandel vector of n ⊗ n, with ``N · σ = t(e)`` on loading,
+
+    where the traction–crack-strain law t is the uniaxial curve written against its inelastic
+    strain, ``e = κ − f(κ)/E`` (``t(0) = f_el``; beyond the table exponential with the slope of
+    its last segment). Closing and reopening below the largest crack strain reached follow the
+    secant ``t(e_max)/e_max``; a crack in compression closes (e = 0). In uniaxial stress along n
+    ``σ_nn = f(ε_nn)`` exactly, as for :class:`RankineDamage`, and a point dissipates ``∫ t de``,
+    the same ``∫ f dκ`` (:meth:`RankineDamage.fracture_energy_density`). Unlike the isotropic damage of :class:`RankineDamage`, the crack leaves
+    the stiffness along its plane and the shear stiffness across it untouched (full shear
+    retention), the way a crack in an RVE leaves the facets parallel to it intact: a probe of the
+    stress locking such a material shows in a crack band through cells that are not aligned with
+    the crack (docs/fe2.md, "A local continuum reference").
+
+    Tangent: ``C − (C N) ⊗ (N C)/(N·C·N + k)`` with k = t'(e) on loading, the secant on
+    unloading; C while the crack is closed or absent.
+
+    Args: those of :class:`RankineDamage` (its checks of the curve make ``κ − f/E``
+        non-decreasing).
+    """
+
+    name = "fixed_smeared_crack"
+
+    def __init__(self, E: float, nu: float, curve_strain, curve_stress, n_points: int, global_index=None):
+        super().__init__(E, nu, curve_strain, curve_stress, n_points, global_index)
+        k, f = self.curve_strain, self.curve_stress
+        e = np.maximum(k - f / self.E, 0.0)       # does not fall: the secant f/κ ≤ E does not rise
+        tiny = 1e-9 * float(k[-1])
+        i0 = int(np.flatnonzero(e <= tiny)[-1])            # the last point on the elastic line
+        self.crack_strain, self.crack_stress = np.concatenate([[0.0], e[i0 + 1:]]), f[i0:].copy()
+        if self.crack_strain.size < 2:
+            raise InputError("fixed_smeared_crack: the curve has no point off the elastic line")
+        self.crack_strain = np.maximum.accumulate(self.crack_strain)
+        self.elastic_limit = float(f[i0])
+
+    def traction(self, e):
+        """``(t(e), t'(e))`` of the crack law (MPa, MPa), e ≥ 0: the curve f at the κ whose
+        inelastic strain κ − f(κ)/E is e (piecewise linear in e within the table; beyond it the
+        curve's exponential tail, κ found by Newton), so that t(κ − f/E) = f(κ) everywhere."""
+        e = np.asarray(e, float)
+        x, t = self.crack_strain, self.crack_stress
+        j = np.clip(np.searchsorted(x, e, side="right") - 1, 0, x.size - 2)
+        dx = np.maximum(x[j + 1] - x[j], 1e-300)
+        slope = (t[j + 1] - t[j]) / dx
+        val = t[j] + slope * (e - x[j])
+        tail = e > x[-1]
+        if not np.any(tail):
+            return val, slope
+        kn, fn, tau = self.curve_strain[-1], self.curve_stress[-1], self.tail_strain
+        et = np.atleast_1d(e)[np.atleast_1d(tail)]
+        kap = kn + (et - x[-1])                     # g(κ) = κ − f(κ)/E − e ≥ 0 here, g' > 0
+        for _ in range(60):
+            ex = fn * np.exp(-(kap - kn) / tau) / self.E
+            step = (kap - ex - et) / (1.0 + ex / tau)
+            kap = kap - step
+            if np.all(np.abs(step) <= 1e-15 * kap):
+                break
+        ft = fn * np.exp(-(kap - kn) / tau)
+        dft = -ft / tau
+        val, slope = np.atleast_1d(val).copy(), np.atleast_1d(slope).copy()
+        val[np.atleast_1d(tail)] = ft
+        slope[np.atleast_1d(tail)] = dft / (1.0 - dft / self.E)
+        return val.reshape(e.shape), slope.reshape(e.shape)
+
+    def _initial_state(self, n):
+        return {"crack_normal": np.zeros((n, 3)), "crack_strain": np.zeros(n)}
+
+    def _evaluate(self, strain, state, points):
+        k = strain.shape[0]
+        C = self.C
+        ce = strain @ C.T
+        normal = np.array(state["crack_normal"], float)
+        emax = np.array(state["crack_strain"], float)
+        cracked = np.any(normal != 0.0, axis=1)
+        fresh = ~cracked
+        if fresh.any():
+            w, v = np.linalg.eigh(mandel_to_tensor_rows(ce[fresh]).reshape(-1, 3, 3))
+            onset = w[:, -1] >= self.elastic_limit
+            idx = np.flatnonzero(fresh)[onset]
+            normal[idx] = v[onset, :, -1]
+            cracked[idx] = True
+        N = mandel_dyads(normal)                              # zero rows where uncracked
+        a = np.einsum("ij,ij->i", N, ce)                      # N·C ε
+        CN = N @ C.T
+        b = np.einsum("ij,ij->i", N, CN)                      # N·C·N
+        e = np.zeros(k)
+        stiff = np.full(k, np.inf)                            # the crack's k in the tangent (inf: closed)
+        t0, dt0 = self.traction(emax)
+        has = cracked & (emax > 0.0)
+        ks = np.where(has, t0 / np.where(has, emax, 1.0), np.inf)
+        # unloading / reloading on the secant, or closed
+        sec = has & (a > 0.0)
+        e[sec] = a[sec] / (b[sec] + ks[sec])
+        stiff[sec] = ks[sec]
+        loading = cracked & (np.where(has, e > emax, a > t0))
+        if loading.any():
+            i = np.flatnonzero(loading)
+            lo, hi = emax[i].copy(), a[i] / b[i]              # h(lo) > 0 ≥ h(hi), h(e) = a − b e − t(e)
+            x = np.maximum(lo, 0.5 * (lo + hi))
+            for _ in range(100):
+                t, dt = self.traction(x)
+                h = a[i] - b[i] * x - t
+                lo = np.where(h > 0, x, lo)
+                hi = np.where(h > 0, hi, x)
+                den = b[i] + dt
+                xn = x + h / np.where(den > 0, den, np.inf)
+                bad = ~((xn > lo) & (xn < hi)) | (den <= 0)
+                xn = np.where(bad, 0.5 * (lo + hi), xn)
+                if np.all(np.abs(xn - x) <= 1e-14 * np.maximum(np.abs(x), 1e-12)):
+                    x = xn
+                    break
+                x = xn
+            e[i] = x
+            stiff[i] = self.traction(x)[1]
+            emax[i] = x
+        stress = ce - e[:, None] * CN
+        open_ = np.isfinite(stiff)
+        tangent = np.broadcast_to(C, (k, 6, 6)).copy()
+        if open_.any():
+            tangent[open_] -= np.einsum("ia,ib->iab", CN[open_], CN[open_]) / (b[open_] + stiff[open_])[:, None, None]
+        return stress, tangent, np.ones(k, bool), {"crack_normal": normal, "crack_strain": emax}
+
+    def cell_fields(self):
+        return {"crack_strain": self._state["crack_strain"]}
