@@ -3,8 +3,8 @@
 
 Owns the mapping between the specimen (global node / tet / facet ids, held on rank 0) and the
 rank-local data of the discrete solver: the specimen's Delaunay tetrahedra *are* the cells of a
-DOLFINx mesh, DOLFINx partitions them, the 6 DOF per node live in a blocked P1 space, and the
-ghost scatter (reverse add, then forward) assembles nodal forces across ranks.
+DOLFINx mesh, partitioned the same way on every run (``hcg_fe2.mesh_partition``), the 6 DOF
+per node live in a blocked P1 space, and the ghost scatter (reverse add, then forward) assembles nodal forces across ranks.
 Does not own the mechanics (``hcg_fe2.ldpm``) or the time stepping (``explicit``).
 
 Each rank keeps the facets of its owned cells only (12 per tet), so every facet is integrated
@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcg_fe2.ldpm.tessellation import tet_volumes
+from hcg_fe2.mesh_partition import deterministic_cell_partitioner
 
 #: Facet arrays sent to every rank (the fields of FacetData the solver needs).
 FACET_FIELDS = ("tet", "node_a", "node_b", "centroid", "normal", "tangent_m", "tangent_l", "area", "length",
@@ -149,7 +150,8 @@ def distribute_specimen(specimen, comm) -> LocalPart:
         sizes = None
     n_nodes_global, n_tets_global, density = comm.bcast(sizes, root=0)
     domain = ufl.Mesh(ufl.VectorElement("Lagrange", ufl.tetrahedron, 1))
-    msh = mesh.create_mesh(comm, cells, x, domain, ghost_mode=mesh.GhostMode.none)
+    msh = mesh.create_mesh(comm, cells, x, domain, ghost_mode=mesh.GhostMode.none,
+                           partitioner=deterministic_cell_partitioner())
     space = fem.VectorFunctionSpace(msh, ("CG", 1), dim=6)
 
     n_cells = msh.topology.index_map(3).size_local

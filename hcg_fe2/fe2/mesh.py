@@ -4,7 +4,8 @@
 Owns the gmsh → DOLFINx step of the macro problem: the shape (``hcg_fe2.geometry.shapes``) is
 meshed by gmsh on rank 0 with P1 tetrahedra of a target size, every boundary surface gets a
 physical group, and ``dolfinx.io.gmshio.model_to_mesh`` distributes the mesh over the
-communicator (cells of the input order, so ``mesh.topology.original_cell_index`` is a
+communicator with the deterministic partitioner of ``hcg_fe2.mesh_partition`` (the same
+partition on every run; cells of the input order, so ``mesh.topology.original_cell_index`` is a
 partition-independent cell id).
 
 Surface names: surfaces on the planes of the bounding box are called ``xmin``, ``xmax``,
@@ -24,6 +25,7 @@ import numpy as np
 
 from hcg_fe2.errors import InputError, require_positive
 from hcg_fe2.geometry.gmsh_mesh import _gmsh_session
+from hcg_fe2.mesh_partition import deterministic_cell_partitioner
 
 log = logging.getLogger(__name__)
 
@@ -203,6 +205,22 @@ def _classify_surfaces(gmsh, shape) -> dict:
     return groups
 
 
+def _model_to_mesh(gmshio, model, comm):
+    """``gmshio.model_to_mesh`` (model on rank 0) with the deterministic cell partitioner.
+    DOLFINx 0.5.2's function takes no partitioner; it calls the ``create_mesh`` of its module,
+    which is swapped for the duration of the call."""
+    from functools import partial
+
+    from dolfinx import mesh as dmesh
+
+    saved = gmshio.create_mesh
+    gmshio.create_mesh = partial(dmesh.create_mesh, partitioner=deterministic_cell_partitioner())
+    try:
+        return gmshio.model_to_mesh(model, comm, 0, gdim=3)
+    finally:
+        gmshio.create_mesh = saved
+
+
 def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
     """Mesh a shape with P1 tetrahedra (gmsh on rank 0) and distribute it (collective).
 
@@ -264,12 +282,12 @@ def build_macro_mesh(shape, element_size: float, comm=None) -> MacroMesh:
             comm.bcast((err, surfaces), root=0)
             if err is not None:
                 raise RuntimeError(err)
-            msh, _, ft = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=3)
+            msh, _, ft = _model_to_mesh(gmshio, gmsh.model, comm)
     else:
         err, surfaces = comm.bcast(None, root=0)
         if err is not None:
             raise RuntimeError(err)
-        msh, _, ft = gmshio.model_to_mesh(None, comm, 0, gdim=3)
+        msh, _, ft = _model_to_mesh(gmshio, None, comm)
     for alias, name in SURFACE_ALIASES.items():
         if name in surfaces:
             surfaces[alias] = surfaces[name]
