@@ -17,8 +17,8 @@ retention). Prints σ_xx and its peak, the committed tangent's D_xx, D_zz, D_xzx
 C, and the secant ratios of the probes. The crack band of docs/fe2.md ("Objective softening")
 lets a band cell open its crack by its own strain; what the cell's material keeps along and across
 that crack decides how much stress a P1 band cell transfers through strain components that are
-not the opening (stress locking; docs/fe2.md, "A local continuum reference"). One process,
-about a minute.
+not the opening (stress locking; docs/fe2.md, "What the RVE's crack keeps and the continuum's
+does not"). One process, about 20 s.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: MIT
 """FixedSmearedCrack: the uniaxial curve of RankineDamage as a fixed smeared crack that keeps the
-stiffness along and across its plane (the stress-locking probe of docs/fe2.md, "A local continuum
-reference")."""
+stiffness along and across its plane (the stress-locking probe of docs/fe2.md, "What the RVE's
+crack keeps and the continuum's does not")."""
 from __future__ import annotations
 
 import numpy as np

@@ -275,8 +275,8 @@ class FixedSmearedCrack(RankineDamage):
     the same ``∫ f dκ`` (:meth:`RankineDamage.fracture_energy_density`). Unlike the isotropic damage of :class:`RankineDamage`, the crack leaves
     the stiffness along its plane and the shear stiffness across it untouched (full shear
     retention), the way a crack in an RVE leaves the facets parallel to it intact: a probe of the
-    stress locking such a material shows in a crack band through cells that are not aligned with
-    the crack (docs/fe2.md, "A local continuum reference").
+    stress locking such a material shows in a band of P1 cells whose opening varies along the
+    crack (docs/fe2.md, "What the RVE's crack keeps and the continuum's does not").
 
     Tangent: ``C − (C N) ⊗ (N C)/(N·C·N + k)`` with k = t'(e) on loading, the secant on
     unloading; C while the crack is closed or absent.
