@@ -10,10 +10,12 @@ apart. :func:`deterministic_cell_partitioner` makes the partition a function of 
 
 * the distributed dual graph (cells sharing a facet) is gathered on rank 0 with its neighbour
   lists sorted, so that its description does not depend on how it was built;
-* the cells are ordered by reverse Cuthill–McKee (``scipy.sparse.csgraph``, a breadth-first
-  ordering from a peripheral cell) and cut into ``n_parts`` consecutive blocks of equal size
-  (± 1): each part is a band of graph distance from that cell, compact for the elongated
-  specimens and beams this package meshes;
+* the cells are split by recursive bisection along a graph coordinate, the difference of
+  their breadth-first distances to two far-apart cells u and v (``scipy.sparse.csgraph``):
+  each cut runs across the longest extent of what it cuts, in proportion to the parts on each
+  side. The cuts are not minimal and a part need not be connected: on a 100 × 100 × 200 mm
+  LDPM prism on 2 ranks the halves have 111 + 102 ghost nodes against PT-SCOTCH's 73 + 63, a
+  costlier interface bought for a reproducible one;
 * with ghosting, each cell is also sent to the parts of its neighbours (the shared-facet ghost
   layer that DOLFINx's own partitioner adds).
 
@@ -28,12 +30,49 @@ import numpy as np
 __all__ = ["partition_graph", "deterministic_cell_partitioner"]
 
 
+def _graph_coordinate(g):
+    """(n,) d(u) − d(v) of a connected graph ``g`` (CSR): u the node farthest in hops from node 0,
+    v the node farthest from u (lowest index on ties)."""
+    from scipy.sparse.csgraph import shortest_path
+
+    d0 = shortest_path(g, unweighted=True, indices=0, directed=False)
+    u = int(np.argmax(d0))
+    du = shortest_path(g, unweighted=True, indices=u, directed=False)
+    v = int(np.argmax(du))
+    return du - shortest_path(g, unweighted=True, indices=v, directed=False)
+
+
+def _bisect(g, nodes, first, n_parts, owner):
+    """Recursive bisection of the nodes ``nodes`` (ascending global indices) of ``g`` into the parts
+    first … first + n_parts − 1, by the graph coordinate of their subgraph, in proportion to the
+    parts on each side."""
+    from scipy.sparse.csgraph import connected_components
+
+    if n_parts == 1:
+        owner[nodes] = first
+        return
+    sub = g[nodes][:, nodes]
+    n_comp, comp = connected_components(sub, directed=False)
+    key = np.zeros(nodes.size)
+    for c in range(n_comp):                          # components in order of their lowest node
+        m = np.flatnonzero(comp == c)
+        key[m] = _graph_coordinate(sub[m][:, m]) if m.size > 1 else 0.0
+    order = nodes[np.lexsort((nodes, key, comp))]
+    left = n_parts // 2
+    cut = int(round(nodes.size * left / n_parts))
+    _bisect(g, np.sort(order[:cut]), first, left, owner)
+    _bisect(g, np.sort(order[cut:]), first + left, n_parts - left, owner)
+
+
 def partition_graph(offsets, neighbours, n_parts: int):
-    """Owner part of every node of a graph (global CSR ``offsets``, ``neighbours``): reverse
-    Cuthill–McKee order cut into ``n_parts`` consecutive blocks of sizes differing by at most one
-    (the first blocks take the extra nodes). Returns (n,) int32."""
+    """Owner part of every node of a graph (global CSR ``offsets``, ``neighbours``) by recursive
+    bisection along a graph coordinate: with u the node farthest (in hops) from the first node and
+    v the node farthest from u, the nodes are ordered by d(u) − d(v) (ties by component, then
+    index) and cut in proportion to the parts on each side; each side is bisected again the same
+    way. The level sets of d(u) − d(v) are the graph's bisectors of u and v, so each cut runs
+    across the longest extent of what it cuts. Part sizes differ by at most about one node per
+    level. Returns (n,) int32."""
     from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import reverse_cuthill_mckee
 
     offsets = np.asarray(offsets, np.int64)
     n = offsets.size - 1
@@ -41,13 +80,10 @@ def partition_graph(offsets, neighbours, n_parts: int):
         return np.zeros(n, np.int32)
     rows = np.repeat(np.arange(n), np.diff(offsets))
     cols = np.asarray(neighbours, np.int64)
-    g = csr_matrix((np.ones(cols.size, np.int8), (rows, cols)), shape=(n, n))
-    g = ((g + g.T) > 0).astype(np.int8).tocsr()
-    g.sort_indices()
-    order = reverse_cuthill_mckee(g, symmetric_mode=True)
-    sizes = np.full(n_parts, n // n_parts) + (np.arange(n_parts) < n % n_parts)
-    owner = np.empty(n, np.int32)
-    owner[order] = np.repeat(np.arange(n_parts, dtype=np.int32), sizes)
+    g = csr_matrix((np.ones(cols.size), (rows, cols)), shape=(n, n))
+    g = ((g + g.T) > 0).astype(np.float64).tocsr()
+    owner = np.zeros(n, np.int32)
+    _bisect(g, np.arange(n), 0, int(n_parts), owner)
     return owner
 
 

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
-"""The deterministic cell partitioner (hcg_fe2.mesh_partition): balanced, contiguous parts that
-depend on the graph only (not on the order its neighbour lists arrive in), the trivial partition
-on one part, and under mpirun the same macro-mesh and specimen partition on every call."""
+"""The deterministic cell partitioner (hcg_fe2.mesh_partition): balanced parts with a short cut
+that depend on the graph only (not on the order its neighbour lists arrive in), the trivial
+partition on one part, and under mpirun the same macro-mesh and specimen partition on every
+call."""
 from __future__ import annotations
 
 import numpy as np
@@ -25,28 +26,19 @@ def _grid_graph(nx, ny, shuffle=None):
     return np.array(offsets), np.array(nbrs)
 
 
-def _connected(offsets, nbrs, nodes):
-    nodes = set(int(n) for n in nodes)
-    seen, stack = set(), [min(nodes)]
-    while stack:
-        n = stack.pop()
-        if n in seen:
-            continue
-        seen.add(n)
-        stack += [int(m) for m in nbrs[offsets[n]:offsets[n + 1]] if int(m) in nodes]
-    return seen == nodes
-
-
 @pytest.mark.parametrize("parts", [2, 3, 5])
-def test_parts_are_balanced_connected_and_independent_of_the_list_order(parts):
-    """A 40 × 9 grid (360 nodes) in 2, 3, 5 parts: sizes differ by at most one, every part is
-    connected, and shuffled neighbour lists give the same owners."""
+def test_parts_are_balanced_with_a_short_cut_and_independent_of_the_list_order(parts):
+    """A 40 × 9 grid (360 nodes) in 2, 3, 5 parts: sizes differ by at most one; the edges cut are
+    at most twice those of slicing it across its length (9 per interface: the cuts follow the
+    graph's bisectors, diagonal in this 4-neighbour metric); shuffled neighbour lists give the
+    same owners."""
     off, nb = _grid_graph(40, 9)
     owner = partition_graph(off, nb, parts)
     sizes = np.bincount(owner, minlength=parts)
     assert sizes.max() - sizes.min() <= 1 and sizes.sum() == 360
-    for p in range(parts):
-        assert _connected(off, nb, np.flatnonzero(owner == p))
+    rows = np.repeat(np.arange(360), np.diff(off))
+    cut = int(np.sum(owner[rows] != owner[nb])) // 2
+    assert 9 * (parts - 1) <= cut <= 2 * 9 * (parts - 1)
     off2, nb2 = _grid_graph(40, 9, shuffle=np.random.default_rng(5))
     assert np.array_equal(partition_graph(off2, nb2, parts), owner)
 
