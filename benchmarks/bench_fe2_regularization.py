@@ -453,7 +453,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     WeakenedRVEMaterial.dump_path = args.dump_failure
 
     centroids = vertices.mean(axis=1)
-    vol_all = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
+    vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
     elastic = (near_load_strip(centroids, args.size, args.strip, args.elastic_near_load)
                if args.elastic_near_load > 0.0 else None)
 
@@ -502,7 +502,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         if args.ligament_history > 0.0:
             st = p.material.state()
             lig_rows.append((u, f, np.array(st["Strain"])[lig], np.array(st["Stress"])[lig],
-                             np.asarray(st.get("band", np.zeros(vol_all.size)), bool)[lig]))
+                             np.asarray(st.get("band", np.zeros(vol.size)), bool)[lig]))
         rows.append((u, f))
         if beam:
             M = p.reaction_moments(centres)
@@ -541,7 +541,6 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         q = switch_kappa_ratio(st, args.rankine)
         under = near_load_strip(centroids[np.asarray(st["band"], bool)], args.size, args.strip, 10.0)
         early = [comm.allreduce(int(np.sum(q < 0.99))), comm.allreduce(int(np.sum((q < 0.99) & under)))]
-    vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
     if at_peak:
         save_peak_fields(args, h, at_peak, centroids, vol, comm)
     if args.ligament_history > 0.0:
@@ -652,10 +651,10 @@ def continuum_material(crack, rankine, n, global_index, elastic=None):
 
 
 def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isotropic"):
-    """Drive the Rankine continuum (``crack``: :func:`continuum_material`) in its post-peak band (:class:`KappaSwitchBand`, the cells'
-    own vertices for the projected band width) through the committed macro strains of a
-    ``--ligament-history`` record, increment by increment; returns (stress (T, k, 6), band
-    (T, k)) — what the continuum answers to the same strain histories."""
+    """Drive the Rankine continuum (``crack``: :func:`continuum_material`) in its post-peak band
+    (:class:`KappaSwitchBand`, the cells' own vertices for the projected band width) through the
+    committed macro strains of a ``--ligament-history`` record, increment by increment; returns
+    (stress (T, k, 6), band (T, k)) — what the continuum answers to the same strain histories."""
     verts = np.asarray(record["vertices"], float)
     k = verts.shape[0]
     m = KappaSwitchBand(continuum_material(crack, rankine, k, np.asarray(record["global_index"])),

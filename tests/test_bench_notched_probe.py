@@ -282,14 +282,16 @@ def test_section_resultants_of_constructed_stresses():
 
 
 def test_history_options_are_checked_before_any_work(capsys, tmp_path):
-    """``--ligament-history`` below 0 or on the tension bar, and ``--replay`` of a missing file:
-    one line naming the option, exit status 2, before the RVE is built."""
+    """``--ligament-history`` below 0 or on the tension bar, ``--replay`` of a missing file and
+    ``--rankine-crack fixed`` without the continuum: one line naming the option, exit status 2,
+    before the RVE is built."""
     import pytest
     from bench_fe2_regularization import main
 
     for argv, name in ((["--case", "notched", "--ligament-history", "-1"], "--ligament-history = -1"),
                        (["--case", "tension", "--ligament-history", "5"], "--ligament-history = 5"),
-                       (["--replay", str(tmp_path / "none.npz")], "--replay: no file")):
+                       (["--replay", str(tmp_path / "none.npz")], "--replay: no file"),
+                       (["--case", "notched", "--rankine-crack", "fixed"], "--rankine-crack fixed")):
         with pytest.raises(SystemExit) as exc:
             main(argv)
         assert exc.value.code == 2
