@@ -4,7 +4,8 @@
 Owns the mapping between the specimen (global node / tet / facet ids, held on rank 0) and the
 rank-local data of the discrete solver: the specimen's Delaunay tetrahedra *are* the cells of a
 DOLFINx mesh, partitioned the same way on every run (``hcg_fe2.mesh_partition``), the 6 DOF
-per node live in a blocked P1 space, and the ghost scatter (reverse add, then forward) assembles nodal forces across ranks.
+per node live in a blocked P1 space, and the ghost scatter (reverse add, then forward)
+assembles nodal forces across ranks.
 Does not own the mechanics (``hcg_fe2.ldpm``) or the time stepping (``explicit``).
 
 Each rank keeps the facets of its owned cells only (12 per tet), so every facet is integrated

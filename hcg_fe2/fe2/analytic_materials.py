@@ -268,12 +268,13 @@ class FixedSmearedCrack(RankineDamage):
         ``σ = C (ε − e N)``, N the Mandel vector of n ⊗ n, with ``N · σ = t(e)`` on loading,
 
     where the traction–crack-strain law t is the uniaxial curve written against its inelastic
-    strain, ``e = κ − f(κ)/E`` (``t(0) = f_el``; beyond the table exponential with the slope of
-    its last segment). Closing and reopening below the largest crack strain reached follow the
+    strain, ``e = κ − f(κ)/E`` (``t(0) = f_el``; beyond the table the curve's exponential tail,
+    :meth:`traction`). Closing and reopening below the largest crack strain reached follow the
     secant ``t(e_max)/e_max``; a crack in compression closes (e = 0). In uniaxial stress along n
     ``σ_nn = f(ε_nn)`` exactly, as for :class:`RankineDamage`, and a point dissipates ``∫ t de``,
-    the same ``∫ f dκ`` (:meth:`RankineDamage.fracture_energy_density`). Unlike the isotropic damage of :class:`RankineDamage`, the crack leaves
-    the stiffness along its plane and the shear stiffness across it untouched (full shear
+    the same ``∫ f dκ`` (:meth:`RankineDamage.fracture_energy_density`). Unlike the isotropic
+    damage of :class:`RankineDamage`, the crack leaves the stiffness along its plane and the
+    shear stiffness across it untouched (full shear
     retention), the way a crack in an RVE leaves the facets parallel to it intact: a probe of the
     stress locking such a material shows in a band of P1 cells whose opening varies along the
     crack (docs/fe2.md, "What the RVE's crack keeps and the continuum's does not").
@@ -351,7 +352,7 @@ class FixedSmearedCrack(RankineDamage):
         b = np.einsum("ij,ij->i", N, CN)                      # N·C·N
         e = np.zeros(k)
         stiff = np.full(k, np.inf)                            # the crack's k in the tangent (inf: closed)
-        t0, dt0 = self.traction(emax)
+        t0 = self.traction(emax)[0]
         has = cracked & (emax > 0.0)
         ks = np.where(has, t0 / np.where(has, emax, 1.0), np.inf)
         # unloading / reloading on the secant, or closed
