@@ -22,8 +22,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "hcg_fe2"
 
 #: The base modules: the package ``__init__`` (version), errors, logging, TOML configurations,
-#: the MPI fail-fast guard.
-BASE = ("hcg_fe2", "hcg_fe2.errors", "hcg_fe2.log", "hcg_fe2.config", "hcg_fe2.parallel")
+#: the MPI fail-fast guard, the deterministic mesh partitioner (DOLFINx imported inside its functions).
+BASE = ("hcg_fe2", "hcg_fe2.errors", "hcg_fe2.log", "hcg_fe2.config", "hcg_fe2.parallel", "hcg_fe2.mesh_partition")
 
 #: Layer of every part of the package; a module may import its own part and lower layers only.
 LAYERS = {
