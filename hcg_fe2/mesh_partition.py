@@ -8,8 +8,8 @@ round-off wherever a discrete decision sits on a threshold (an RVE's activation,
 switch, a cut-back): two such runs of the same command then end a few tenths of a per cent
 apart. :func:`deterministic_cell_partitioner` makes the partition a function of the mesh alone:
 
-* the distributed dual graph (cells sharing a facet) is gathered on rank 0 with its neighbour
-  lists sorted, so that its description does not depend on how it was built;
+* the distributed dual graph (cells sharing a facet) is gathered on rank 0; what follows
+  depends on the graph only, not on the order of its neighbour lists;
 * the cells are split by recursive bisection along a graph coordinate, the difference of
   their breadth-first distances to two far-apart cells u and v (``scipy.sparse.csgraph``):
   each cut runs across the longest extent of what it cuts, in proportion to the parts on each
@@ -102,8 +102,6 @@ def _graph_partitioner(comm, n_parts, graph, ghosting):
         bounds = np.concatenate([[0], np.cumsum(counts)])
         rows = np.concatenate([bounds[r] + np.repeat(np.arange(p[0]), np.diff(p[1])) for r, p in enumerate(parts)])
         cols = np.concatenate([p[2] for p in parts])
-        order = np.lexsort((cols, rows))            # neighbour lists sorted: a canonical description
-        rows, cols = rows[order], cols[order]
         n = int(bounds[-1])
         offsets_g = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
         owner = partition_graph(offsets_g, cols, int(n_parts))
