@@ -17,9 +17,9 @@ from mpi4py import MPI
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.analytic_materials import RankineDamage, isotropic_tangent
 from hcg_fe2.fe2.material import GaussPointMaterial
-from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_switch, check_regularization,
-                                        crack_normals,
-                                        length_scale_factors, max_cell_size, projected_widths)
+from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_split, check_band_switch,
+                                        check_regularization, crack_normals, length_scale_factors, max_cell_size,
+                                        projected_widths, secant_factors)
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.ldpm.facet_law import facet_damage
@@ -342,6 +342,85 @@ def test_post_peak_band_dissipates_s_times_the_post_peak_energy():
         assert out[s][0] == pytest.approx(out[1.0][0], rel=1e-12)
         assert out[s][1] / out[1.0][1] == pytest.approx(s, rel=1e-4)
         assert out[s][2] < 1e-3
+
+
+#: a uniaxial curve with damage before its peak: elastic to 1e-4, hardening to the peak 3.6 MPa at
+#: 2.5e-4 (secant 0.48 E there), then falling (exponential beyond the last point)
+HARDENING_CURVE = ([1.0e-4, 2.5e-4, 4.0e-4], [3.0, 3.6, 2.0])
+
+
+def _hardening(n=1):
+    return RankineDamage(3.0e4, 0.2, *HARDENING_CURVE, n)
+
+
+def test_secant_factors_are_one_minus_the_damage():
+    m = _hardening(3)
+    e = np.array([1.5e-4, 2.5e-4, 3.0e-4])[:, None] * DIRECTION
+    r = m.update(e)
+    m.advance()
+    D = m.cell_fields()["damage"]
+    assert np.abs(secant_factors(e, r.stress, m.C) - (1.0 - D)).max() <= 1e-12
+    assert D[1] == pytest.approx(1.0 - 3.6 / (3.0e4 * 2.5e-4), rel=1e-9)     # secant 0.48 E at the peak
+    assert secant_factors(np.zeros((1, 6)), np.zeros((1, 6)), m.C)[0] == 1.0
+
+
+@pytest.mark.parametrize("split", ["elastic", "secant"])
+def test_secant_split_unloads_with_the_switch_secant_and_scales_the_whole_post_peak_dissipation(split):
+    """A material damaged before its peak (secant g C at the switch, g = 0.48). With the secant
+    split a switched point first unloads with g C, as its inner does, where the elastic split
+    gives g C / (s − (s − 1) g); and the dissipation from the switch to full softening — the work
+    ∫σ:dε past the switch plus the secant energy ½σ_p:ε_p stored at the switch, all of it
+    released — is s times the inner's, which the elastic split misses by (s − 1) times the
+    damage part of the stored energy."""
+    out = {}
+    for s in (1.0, 3.0):
+        amps = np.linspace(0.0, 3e-3 * s, int(2400 * s) + 1)[1:]
+        m = PostPeakCrackBand(_hardening(), [s], tolerance=1e-11, split=split)
+        eps, sig = [], []
+        unloading = None
+        for a in amps:
+            _e, _s = _drive(m, [a])
+            eps.append(_e[0])
+            sig.append(_s[0])
+            if unloading is None and m.state()["band"][0]:     # a probe from the switch state
+                g = m.state()["band_secant"][0]
+                D = m.concrete.cell_fields()["damage"][0]
+                r = m.update((a - 1e-6) * DIRECTION[None])
+                m.revert()
+                unloading = (g, D, r.tangent.reshape(6, 6))
+        eps, sig = np.array(eps), np.array(sig)
+        g, D, T = unloading
+        C = m.concrete.C
+        if split == "secant":
+            assert g == pytest.approx(1.0 - D, rel=1e-12)
+            expected = g * C
+        else:
+            assert g == 1.0
+            expected = (1.0 - D) / (s - (s - 1.0) * (1.0 - D)) * C
+        assert np.abs(T - expected).max() <= 1e-9 * np.abs(expected).max()
+        w = _work(eps, sig)
+        j = int(np.flatnonzero(np.all(eps == m.state()["band_strain"][0], axis=1))[0])   # switch increment
+        stored = 0.5 * sig[j] @ eps[j]
+        out[s] = (w[j], w[-1] - w[j] + stored, sig[-1, 0] / sig[:, 0].max(), 1.0 - D)
+    print(f"\n{split}: " + "; ".join(f"s = {s:g}: pre {a:.6e}, post {b:.6e} MPa (σ/peak at the end {c:.1e}, "
+                                     f"g at the switch {d:.4f})" for s, (a, b, c, d) in out.items()))
+    assert out[3.0][0] == pytest.approx(out[1.0][0], rel=1e-12)
+    assert out[3.0][2] < 2e-3 and out[1.0][2] < 2e-3
+    ratio = out[3.0][1] / out[1.0][1]
+    if split == "secant":
+        assert ratio == pytest.approx(3.0, rel=2e-3)
+    else:
+        assert ratio < 3.0 * (1.0 - 0.02)
+
+
+def test_band_split_values_are_checked():
+    assert check_band_split(None, "crack_band_post_peak") == "elastic"
+    assert check_band_split("secant", "crack_band_post_peak") == "secant"
+    with pytest.raises(InputError, match="material.crack_band_split = 'tangent' is unknown; allowed: elastic, secant"):
+        check_band_split("tangent", "crack_band_post_peak")
+    with pytest.raises(InputError, match="material.crack_band_split = 'secant' needs material.regularization "
+                                         "= 'crack_band_post_peak' \\(got 'none'\\)"):
+        check_band_split("secant", "none")
 
 
 #: a flat tetrahedron, 10 mm along x, 4 along y, 1 along z (a slab one cell thick)

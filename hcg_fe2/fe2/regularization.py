@@ -43,8 +43,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["REGULARIZATIONS", "BAND_WIDTHS", "BAND_SWITCHES", "cell_sizes", "projected_widths", "crack_normals",
            "length_scale_factors", "max_cell_size", "check_scaled_length", "check_regularization",
-           "check_band_width", "check_band_switch", "check_band_tolerance", "BAND_SWITCH", "BAND_TOLERANCE",
-           "PostPeakCrackBand"]
+           "check_band_width", "check_band_switch", "check_band_split", "check_band_tolerance", "BAND_SWITCH",
+           "BAND_SPLITS", "BAND_SPLIT", "BAND_TOLERANCE", "PostPeakCrackBand", "secant_factors"]
 
 #: Values of ``[material] regularization``.
 REGULARIZATIONS = ("none", "crack_band", "crack_band_post_peak")
@@ -57,6 +57,14 @@ BAND_SWITCHES = ("softening", "bifurcation")
 #: Default of ``[material] crack_band_switch``: the softening switch misses cells whose stress
 #: rotates past their peak (docs/fe2.md, "Post-peak crack band").
 BAND_SWITCH = "bifurcation"
+#: Values of ``[material] crack_band_split``: what part of a switched RVE's strain counts as
+#: recoverable and is not scaled by L/h — the strain of the undamaged elastic tangent C, or of the
+#: scalar secant g C the point has at its switch (docs/fe2.md, "Post-peak crack band").
+BAND_SPLITS = ("elastic", "secant")
+#: Default of ``[material] crack_band_split``.
+BAND_SPLIT = "elastic"
+#: Smallest secant factor g accepted at a switch (a point switching at a stress near zero).
+MIN_SECANT = 1e-2
 #: Default of ``[material] crack_band_tolerance``: relative residual of the band's local Newton.
 BAND_TOLERANCE = 1e-6
 
@@ -123,6 +131,31 @@ def check_band_switch(value, regularization: str) -> str:
         raise InputError(f"material.crack_band_switch = {value!r} needs material.regularization = "
                          f"'crack_band_post_peak' (got {regularization!r})")
     return str(value)
+
+
+def check_band_split(value, regularization: str) -> str:
+    """The ``[material] crack_band_split`` value (None: not given, BAND_SPLIT), checked against
+    the regularization (InputError)."""
+    if value is None:
+        return BAND_SPLIT
+    if value not in BAND_SPLITS:
+        raise InputError(f"material.crack_band_split = {value!r} is unknown; allowed: {', '.join(BAND_SPLITS)}")
+    if regularization != "crack_band_post_peak":
+        raise InputError(f"material.crack_band_split = {value!r} needs material.regularization = "
+                         f"'crack_band_post_peak' (got {regularization!r})")
+    return str(value)
+
+
+def secant_factors(strain, stress, C) -> np.ndarray:
+    """(n,) scalar secant factors g = σ:e / (e:C:e) of points at strain e (Mandel, so the
+    contractions are dot products), clipped to [MIN_SECANT, 1]: the g for which g C e is closest
+    to σ in the energy norm of C⁻¹ — exactly 1 − D for isotropic damage σ = (1 − D) C e."""
+    e, sig = np.asarray(strain, float).reshape(-1, 6), np.asarray(stress, float).reshape(-1, 6)
+    Ce = np.einsum("nij,nj->ni", np.broadcast_to(C, (e.shape[0], 6, 6)), e)
+    den = np.einsum("ni,ni->n", e, Ce)
+    num = np.einsum("ni,ni->n", e, sig)
+    g = np.divide(num, den, out=np.ones_like(den), where=den > 0)
+    return np.clip(g, MIN_SECANT, 1.0)
 
 
 def projected_widths(vertices, normals) -> np.ndarray:
@@ -217,6 +250,14 @@ class PostPeakCrackBand(MaterialWrapper):
     (e.g. damage growing under added shear while Δσ:Δε stays positive). Points with the elastic
     tangent are not tested.
 
+    With ``split = "secant"`` the recoverable strain after the switch is that of the point's scalar
+    secant at the switch, ``g C`` with ``g = σ_p:e_p / (e_p:C:e_p)`` (:func:`secant_factors`), instead
+    of C: C⁻¹ is replaced by C⁻¹/g above. The strain the RVE's damage made recoverable before the
+    switch is then not multiplied by s, a switched point unloads with ``g C`` at first (with C it
+    unloads with ``g C / (s − (s − 1) g)``), and from the switch on the work on the inelastic
+    strain, including the release of the secant energy σ_p:e_p/2 stored at the switch, is s times
+    the RVE's — exactly so for isotropic damage.
+
     Every local Newton iteration is one trial evaluation of the inner material on the
     evaluated points; an :class:`~hcg_fe2.fe2.rve_material.RVEMaterial` does not re-solve a
     point whose strain is that of its pending trial.
@@ -240,16 +281,17 @@ class PostPeakCrackBand(MaterialWrapper):
             response is piecewise smooth: facets switch between loading and unloading).
         switch: ``"bifurcation"`` (the default: Δσ:Δε < 0 or loss of ellipticity) or
             ``"softening"`` (Δσ:Δε < 0 only).
+        split: ``"elastic"`` (the default: recoverable strain C⁻¹σ) or ``"secant"`` (C⁻¹σ/g).
 
     State (committed, named): ``band`` (bool, switched), ``band_factor`` s (fixed, or set at the
-    switch), ``band_strain`` ε_p, ``band_rve_strain`` e_p, ``band_stress`` σ_p, ``rve_strain`` e and
+    switch), ``band_secant`` g (1 with ``split = "elastic"``), ``band_strain`` ε_p, ``band_rve_strain`` e_p, ``band_stress`` σ_p, ``rve_strain`` e and
     ``rve_tangent`` D of the committed increment;
     :meth:`state` adds the concrete's under ``"concrete.<name>"``.
     """
 
     def __init__(self, concrete: GaussPointMaterial, factors=None, tolerance: float = BAND_TOLERANCE,
                  max_iterations: int = 20, max_halvings: int = 4, *, cell_vertices=None,
-                 box_length: float | None = None, switch: str = BAND_SWITCH):
+                 box_length: float | None = None, switch: str = BAND_SWITCH, split: str = BAND_SPLIT):
         C = concrete.elastic_tangent
         if C is None:
             raise InputError("regularization 'crack_band_post_peak' needs a material with an elastic tangent")
@@ -269,6 +311,7 @@ class PostPeakCrackBand(MaterialWrapper):
         self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
         self.max_halvings = int(max_halvings)
         self.switch = check_band_switch(switch, "crack_band_post_peak")
+        self.split = check_band_split(split, "crack_band_post_peak")
         self._C = np.asarray(C, float)
         self.name = f"crack_band_post_peak_{concrete.name}"
         self._C_inv = np.linalg.inv(np.asarray(C, float))
@@ -277,7 +320,7 @@ class PostPeakCrackBand(MaterialWrapper):
         super().__init__(concrete)
 
     def _initial_state(self, n):
-        return {"band": np.zeros(n, bool), "band_factor": self.factors.copy(),
+        return {"band": np.zeros(n, bool), "band_factor": self.factors.copy(), "band_secant": np.ones(n),
                 "band_strain": np.zeros((n, 6)), "band_rve_strain": np.zeros((n, 6)),
                 "band_stress": np.zeros((n, 6)), "rve_strain": np.zeros((n, 6)), "rve_tangent": np.zeros((n, 6, 6))}
 
@@ -291,10 +334,11 @@ class PostPeakCrackBand(MaterialWrapper):
         e = strain.copy()
         inv_s = 1.0 / state["band_factor"]
         Ci = self._c_inv(points)
+        Cs = Ci[sw] / state["band_secant"][sw, None, None]   # compliance of the recoverable strain
         eye = np.eye(6)
         if sw.size:   # predictor: one Newton step from the committed state with its tangent
             a = (1.0 - inv_s[sw])[:, None, None]
-            J = eye - a * np.einsum("nij,njk->nik", Ci[sw], state["rve_tangent"][sw])
+            J = eye - a * np.einsum("nij,njk->nik", Cs, state["rve_tangent"][sw])
             rhs = inv_s[sw, None] * (strain[sw] - state["Strain"][sw])
             e[sw] = state["rve_strain"][sw] + np.linalg.solve(J, rhs[..., None])[..., 0]
         self.last_failure = ""
@@ -311,10 +355,10 @@ class PostPeakCrackBand(MaterialWrapper):
                 break
             a = (1.0 - inv_s[sw])[:, None, None]
             res = (e[sw] - state["band_rve_strain"][sw] - inv_s[sw, None] * (strain[sw] - state["band_strain"][sw])
-                   - a[:, :, 0] * np.einsum("nij,nj->ni", Ci[sw], stress[sw] - state["band_stress"][sw]))
+                   - a[:, :, 0] * np.einsum("nij,nj->ni", Cs, stress[sw] - state["band_stress"][sw]))
             scale = np.maximum(np.maximum(np.abs(e[sw]).max(axis=1), np.abs(strain[sw]).max(axis=1)), 1e-300)
             rel = np.abs(res).max(axis=1) / scale
-            J = eye - a * np.einsum("nij,njk->nik", Ci[sw], D[sw])
+            J = eye - a * np.einsum("nij,njk->nik", Cs, D[sw])
             log.debug("crack band: local iteration %d, max relative |r| = %.3e", it, rel.max())
             done = rel <= self.tolerance
             if done.all():
@@ -357,7 +401,12 @@ class PostPeakCrackBand(MaterialWrapper):
             h_n = projected_widths(self.cell_vertices[points[new]], crack_normals(d_in))
             factor = factor.copy()
             factor[new] = self.box_length / h_n
-        trial = {"band": band | new, "band_factor": factor,
+        secant = state["band_secant"]
+        if self.split == "secant" and new.any():
+            secant = secant.copy()
+            C = self._C if self._C.ndim == 2 else self._C[points[new]]
+            secant[new] = secant_factors(e[new], stress[new], C)
+        trial = {"band": band | new, "band_factor": factor, "band_secant": secant,
                  "band_strain": np.where(new[:, None], strain, state["band_strain"]),
                  "band_rve_strain": np.where(new[:, None], e, state["band_rve_strain"]),
                  "band_stress": np.where(new[:, None], stress, state["band_stress"]),

@@ -42,8 +42,9 @@ from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LD
 from hcg_fe2.fe2.mesh import build_macro_mesh, PLANE_TAGS, SURFACE_ALIASES, SurfaceRegion
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, Dirichlet, MacroProblem
-from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_switch, check_band_tolerance,
-                                        check_band_width, check_regularization, length_scale_factors)
+from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_split, check_band_switch,
+                                        check_band_tolerance, check_band_width, check_regularization,
+                                        length_scale_factors)
 from hcg_fe2.fe2.reinforcement import check_table, owned_cell_vertices, reinforced_factory
 from hcg_fe2.fe2.rve_material import homogenized_elastic_material, make_rve_material
 from hcg_fe2.geometry.shapes import make_shape
@@ -65,7 +66,7 @@ SCHEMA = {
     "mesh": {"shape": ANY, "size": ANY, "element_size": ANY},
     "material": {"model": ANY, "adaptive": ANY, "threshold": ANY, "E": ANY, "nu": ANY, "k0": ANY, "p": ANY,
                  "tangent": ANY, "regularization": ANY, "crack_band_width": ANY, "crack_band_switch": ANY,
-                 "crack_band_tolerance": ANY,
+                 "crack_band_split": ANY, "crack_band_tolerance": ANY,
                  "rve": ANY},  # the RVE table, checked by RVESpec.from_table
     "bc": [{"surface": ANY, "region": ANY, "name": ANY, "ux": ANY, "uy": ANY, "uz": ANY}],
     "load": {"steps": ANY, "path": ANY, "max_cutbacks": ANY, "cutback_factor": ANY, "grow_factor": ANY,
@@ -232,6 +233,7 @@ def _validate(cfg: dict) -> None:
         raise InputError(f"material.regularization = {reg!r} needs material.model = 'rve' (got {model!r})")
     check_band_width(mat.get("crack_band_width", "volume"), reg)
     check_band_switch(mat.get("crack_band_switch"), reg)
+    check_band_split(mat.get("crack_band_split"), reg)
     check_band_tolerance(mat.get("crack_band_tolerance"), reg)
     thr = mat.get("threshold", 0.8)
     if not isinstance(thr, (int, float)) or not thr > 0:
@@ -286,14 +288,15 @@ def build_material_factory(cfg: dict, macro_mesh=None):
         raise ValueError(f"build_material_factory: material.regularization = {reg!r} needs the macro mesh")
     vertices = owned_cell_vertices(macro_mesh)
     switch = check_band_switch(mat.get("crack_band_switch"), reg)
+    split = check_band_split(mat.get("crack_band_split"), reg)
     tol = check_band_tolerance(mat.get("crack_band_tolerance"), reg)
     if check_band_width(mat.get("crack_band_width", "volume"), reg) == "projected":
         return lambda n, gi: PostPeakCrackBand(make_rve_material(spec, n, gi, thr), cell_vertices=vertices,
-                                               box_length=spec.box_length, switch=switch, tolerance=tol)
+                                               box_length=spec.box_length, switch=switch, split=split, tolerance=tol)
     factors = length_scale_factors(reg, spec.box_length, cell_sizes(vertices))
     if reg == "crack_band_post_peak":
         return lambda n, gi: PostPeakCrackBand(make_rve_material(spec, n, gi, thr), factors, switch=switch,
-                                               tolerance=tol)
+                                               split=split, tolerance=tol)
     return lambda n, gi: make_rve_material(spec, n, gi, thr, factors)
 
 
