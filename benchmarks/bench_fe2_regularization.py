@@ -164,7 +164,8 @@ from mpi4py import MPI
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions
 from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
-from hcg_fe2.fe2.regularization import BAND_SWITCH, BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS, PostPeakCrackBand, cell_sizes, length_scale_factors
+from hcg_fe2.fe2.regularization import (BAND_SPLIT, BAND_SPLITS, BAND_SWITCH, BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS,
+                                        PostPeakCrackBand, cell_sizes, length_scale_factors)
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial
 from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, RankineDamage, isotropic_tangent
@@ -463,7 +464,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             if not post_peak:
                 return m
             return KappaSwitchBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
-                                   box_length=spec.box_length, switch=args.band_switch,
+                                   box_length=spec.box_length, switch=args.band_switch, split=args.band_split,
                                    kappa_switch=np.inf if args.switch_at_kappa is None else
                                    args.switch_at_kappa * args.kappa_peak)
         inner = WeakenedRVEMaterial(lib, n, gi, None if post_peak else factors, weak, 1.0 - args.weakening)
@@ -473,8 +474,9 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             return m
         if args.band_width == "projected":
             return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
-                                     box_length=spec.box_length, switch=args.band_switch)
-        return PostPeakCrackBand(m, factors, tolerance=args.band_tolerance, switch=args.band_switch)
+                                     box_length=spec.box_length, switch=args.band_switch, split=args.band_split)
+        return PostPeakCrackBand(m, factors, tolerance=args.band_tolerance, switch=args.band_switch,
+                                 split=args.band_split)
 
     t0 = time.perf_counter()
     beam = args.case in ("bending", "notched")
@@ -581,6 +583,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
             "rankine_crack": args.rankine_crack if args.concrete == "rankine_damage" else "",
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
+            "band_split": args.band_split if post_peak else "",
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
             "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
@@ -650,7 +653,7 @@ def continuum_material(crack, rankine, n, global_index, elastic=None):
     return ZonedRankineDamage(*rankine, n, global_index, elastic=elastic)
 
 
-def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isotropic"):
+def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isotropic", split=BAND_SPLIT):
     """Drive the Rankine continuum (``crack``: :func:`continuum_material`) in its post-peak band
     (:class:`KappaSwitchBand`, the cells' own vertices for the projected band width) through the
     committed macro strains of a ``--ligament-history`` record, increment by increment; returns
@@ -658,7 +661,7 @@ def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isot
     verts = np.asarray(record["vertices"], float)
     k = verts.shape[0]
     m = KappaSwitchBand(continuum_material(crack, rankine, k, np.asarray(record["global_index"])),
-                        tolerance=tolerance, cell_vertices=verts, box_length=box_length, switch=switch)
+                        tolerance=tolerance, cell_vertices=verts, box_length=box_length, switch=switch, split=split)
     stress, band = [], []
     for e in np.asarray(record["strain"], float):
         r = m.update(e)
@@ -692,7 +695,7 @@ def replay(args, spec):
     for path in args.replay:
         rec = dict(np.load(path))
         cont, band = replay_continuum(rec, rankine, spec.box_length, args.band_tolerance, args.band_switch,
-                                      args.rankine_crack)
+                                      args.rankine_crack, args.band_split)
         a, b = section_resultants(rec, rec["stress"]), section_resultants(rec, cont)
         k = int(np.argmax(rec["F"]))
         print(f"{path}: {rec['strain'].shape[1]} cells within {float(rec['window']):g} mm of mid-span, "
@@ -881,6 +884,10 @@ def main(argv=None):
                     help="crack_band_post_peak runs: [material] crack_band_switch (bifurcation, the default: also "
                          "switch a cell once its tangent loses ellipticity; softening: at Δσ:Δε < 0 only, the "
                          "default before 2026-12-21, which the studies recorded without this option used)")
+    ap.add_argument("--band-split", choices=BAND_SPLITS, default=BAND_SPLIT,
+                    help="crack_band_post_peak runs: [material] crack_band_split (elastic, the default: the strain "
+                         "C⁻¹σ of the undamaged tangent is not scaled; secant: the strain of the point's scalar "
+                         "secant at its switch is not scaled either)")
     ap.add_argument("--max-cuts", type=int, default=6,
                     help="[material.rve.solver] max_cuts: bisections of an RVE increment (the strain concentration at "
                          "the notch corners drives its RVEs far past their peak in one increment)")

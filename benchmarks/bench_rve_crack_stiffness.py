@@ -10,6 +10,9 @@ state, three probes are evaluated without committing them:
 
 * a strain along the crack plane, Δε_zz;
 * shear across the crack, Δε_xz = 1e-5 … 3e-4 (secant Δσ_xz / (C44 Δε_xz), Mandel C44 = 2G);
+* unloading, Δε_xx = −1e-6 … −3e-5 (secant Δσ_xx / (C11 Δε_xx)), against the scalar secant
+  g = σ:ε / (ε:C:ε) of the committed state: a damage material unloads with g, a plastic one
+  with 1 (the two ``[material] crack_band_split`` choices, docs/fe2.md "Post-peak crack band");
 
 and the same for the two local continua with the RVE's uniaxial-stress tension curve along x
 (``RankineDamage``: isotropic damage; ``FixedSmearedCrack``: a fixed crack with full shear
@@ -38,6 +41,7 @@ from hcg_fe2.ldpm.material import get_material  # noqa: E402
 from hcg_fe2.rve.spec import RVESpec  # noqa: E402
 
 SHEARS = (1e-5, 3e-5, 1e-4, 3e-4)
+UNLOADS = (1e-6, 1e-5, 3e-5)
 
 
 def probe(material, strain_end, increments, C):
@@ -66,6 +70,13 @@ def probe(material, strain_end, increments, C):
         r2 = material.update(es)
         sec.append((float(r2.stress[0][4]) - s0[4]) / (C[4, 4] * np.sqrt(2.0) * g))
     out["shear"] = sec
+    out["secant"] = float(s0 @ e[0]) / float(e[0] @ C @ e[0])
+    unl = []
+    for d in UNLOADS:
+        eu = e.copy()
+        eu[0, 0] -= d
+        unl.append((float(material.update(eu).stress[0][0]) - s0[0]) / (-C[0, 0] * d))
+    out["unloading"] = unl
     material.update(e)                       # leave the trial at the committed state
     return out
 
@@ -88,10 +99,12 @@ def main(argv=None):
     print(f"uniaxial strain ε_xx = {args.strain:.2e} ({args.increments} increments), ratios to the RVE's elastic C "
           f"(C_xx = {C[0, 0]:.0f}, C_zz = {C[2, 2]:.0f}, C_xzxz = {C[4, 4]:.0f} MPa)")
     print("  material            σxx / peak (MPa)   tangent xx / zz / xzxz    Δε_zz secant   shear secant at ε_xz = "
-          + " / ".join(f"{g:.0e}" for g in SHEARS))
+          + " / ".join(f"{g:.0e}" for g in SHEARS) + "   secant g   unloading secant at Δε_xx = "
+          + " / ".join(f"-{d:.0e}" for d in UNLOADS))
     for name, o in rows.items():
         print(f"  {name:18s}  {o['sxx']:6.3f} / {o['peak']:5.3f}    {o['tangent'][0]:6.3f} / {o['tangent'][1]:5.3f} / "
-              f"{o['tangent'][2]:5.3f}     {o['parallel']:6.3f}        " + " / ".join(f"{x:.3f}" for x in o["shear"]))
+              f"{o['tangent'][2]:5.3f}     {o['parallel']:6.3f}        " + " / ".join(f"{x:.3f}" for x in o["shear"])
+              + f"          {o['secant']:.3f}      " + " / ".join(f"{x:.3f}" for x in o["unloading"]))
 
 
 if __name__ == "__main__":
