@@ -118,6 +118,13 @@ the support strips' clamping moments at the peak::
         --element-sizes H --regularizations crack_band_post_peak --band-width projected \
         --band-switch bifurcation --peak-fields [--switch-at-kappa Q] --out results/pf_hH
 
+``--band-split secant`` (``[material] crack_band_split``) leaves the strain of a cell's scalar
+secant at its switch unscaled: the split consistent with the continuum's isotropic damage, which
+unloads to the origin (the RVE unloads nearly elastically, for which the default ``elastic`` is
+right); add it to the command above, with or without ``--aligned`` (docs/results.md, "the RVE
+unloads elastically, the continuum stand-in does not"). In the plot, runs on aligned meshes have
+× markers.
+
 ``--tip-size S`` meshes the notch roof at S mm on every mesh (within ``--tip-radius``, default
 3 mm, growing with slope 1/2 beyond), so that h, h/2, h/4 resolve the notch tip alike; add it to
 the command above.
@@ -583,7 +590,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
             "rankine_crack": args.rankine_crack if args.concrete == "rankine_damage" else "",
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
-            "band_split": args.band_split if post_peak else "",
+            "band_split": args.band_split if post_peak else "", "aligned": bool(getattr(args, "aligned", False)),
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
             "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
@@ -782,11 +789,14 @@ def plot(results, path, title):
         rk = _concrete(r) == "rankine_damage"
         linear = rk and r.get("rankine_prepeak") == "linear"
         style = (":" if linear else "-.") if rk else LINE_STYLES.get(r["regularization"], "-")
-        ax.plot(c[:, 0], c[:, 1] / 1e3, style,
-                color=colors[r["element_size"]], marker=None if rk else ".", lw=1.0 if rk else 1.5,
+        ax.plot(c[:, 0], c[:, 1] / 1e3, style, color=colors[r["element_size"]],
+                marker="x" if r.get("aligned") else (None if rk else "."), markevery=max(1, len(c) // 20),
+                lw=1.0 if rk else 1.5,
                 label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
                       + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
+                      + (", secant split" if r.get("band_split") == "secant" else "")
+                      + (", aligned mesh" if r.get("aligned") else "")
                       + ((", fixed-crack continuum" if r.get("rankine_crack") == "fixed" else ", Rankine continuum")
                          if rk else "")
                       + (f", {r['rankine_prepeak']} pre-peak" if rk and r.get("rankine_prepeak") not in (None, "", "rve")
@@ -794,7 +804,8 @@ def plot(results, path, title):
     ax.set_xlabel("displacement of the loaded face u [mm]")
     ax.set_ylabel("load F [kN]")
     ax.set_title(f"FE² {title}: mesh refinement\nnone (dashed), crack_band (solid), post-peak (dotted)"
-                 + (",\nRankine continuum (dash-dot; linear pre-peak: dotted without markers)" if continuum else ""),
+                 + (",\nRankine continuum (dash-dot; linear pre-peak: dotted without markers)" if continuum else "")
+                 + ("; aligned meshes: × markers" if any(r.get("aligned") for r in results) else ""),
                  fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
@@ -816,7 +827,7 @@ def merge(args):
             if case not in (None, s["args"]["case"]):
                 raise SystemExit(f"--merge: {f} is case {s['args']['case']!r}, the others {case!r}")
             case = s["args"]["case"]
-            results += s["results"]
+            results += [{"aligned": bool(s["args"].get("aligned", False)), **r} for r in s["results"]]
         for part in parts:
             r = json.loads(part.read_text())
             results.append({**r, **curve_figures(np.array(r["curve"])), "rve_dissipation_Nmm": float("nan")})
