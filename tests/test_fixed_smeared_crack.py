@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, RankineDamage, isotropic_tangent
+from hcg_fe2.errors import InputError
+from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, RankineDamage, crack_shear_projectors, isotropic_tangent
 from hcg_fe2.ldpm.mandel import mandel_dyads
 
 E, NU = 36000.0, 0.18
@@ -29,13 +30,15 @@ def _uniaxial_strain_of(material, kappa, n):
     return np.linalg.solve(C, f * N) + max(kappa - f / E, 0.0) * N, f * N
 
 
+@pytest.mark.parametrize("beta", [1.0, 0.3])
 @pytest.mark.parametrize("angles", [(0.0, 0.0), (0.7, 0.4)])
-def test_uniaxial_stress_follows_the_curve_and_dissipates_its_energy(angles):
+def test_uniaxial_stress_follows_the_curve_and_dissipates_its_energy(angles, beta):
     """Along the uniaxial-stress strains of the curve (axis n, any orientation) the stress is
     f(κ) n ⊗ n to 1e-9 MPa, loading and after an unloading to half the stress; the crack normal is
-    n; the work on the inelastic strain to complete softening is ∫ f dκ of the curve."""
+    n; the work on the inelastic strain to complete softening is ∫ f dκ of the curve. A shear
+    retention β < 1 changes none of it (the path has no shear across the crack)."""
     n = _rotation(*angles)[:, 0]
-    m = FixedSmearedCrack(E, NU, STRAIN, STRESS, 1)
+    m = FixedSmearedCrack(E, NU, STRAIN, STRESS, 1, shear_retention=beta)
     ks = np.unique(np.concatenate([np.linspace(0.0, 4e-3, 801)[1:], STRAIN]))
     work, prev_e, prev_s = 0.0, np.zeros(6), np.zeros(6)
     for k in ks:
@@ -93,9 +96,10 @@ def test_crack_keeps_the_shear_and_parallel_stiffness_and_its_normal():
     np.testing.assert_allclose(np.abs(fixed.state()["crack_normal"][0]), [1.0, 0.0, 0.0], atol=1e-12)
 
 
+@pytest.mark.parametrize("beta", [1.0, 0.3])
 @pytest.mark.parametrize("stage", ["loading", "unloading", "closed"])
-def test_tangent_matches_finite_differences(stage):
-    m = FixedSmearedCrack(E, NU, STRAIN, STRESS, 1)
+def test_tangent_matches_finite_differences(stage, beta):
+    m = FixedSmearedCrack(E, NU, STRAIN, STRESS, 1, shear_retention=beta)
     n = _rotation(0.3, 0.2)[:, 0]
     eps, _ = _uniaxial_strain_of(m, 4.5e-4, n)
     m.update(eps[None])
@@ -110,4 +114,46 @@ def test_tangent_matches_finite_differences(stage):
                            np.array(m.update((probe - h * np.eye(6)[j])[None]).stress[0])) / (2 * h) for j in range(6)])
     np.testing.assert_allclose(D, fd, rtol=1e-5, atol=1e-3)
     if stage == "closed":
-        np.testing.assert_allclose(D, C, rtol=1e-12)
+        want = C if beta == 1.0 else C - (1.0 - beta) * C[3, 3] * crack_shear_projectors(n)[0]
+        np.testing.assert_allclose(D, want, rtol=1e-12, atol=1e-9)
+
+
+def test_crack_shear_projectors_are_the_two_shear_modes_of_the_plane():
+    """P is symmetric, idempotent, of trace 2, orthogonal to n ⊗ n and to the identity, and
+    keeps exactly the shear ε_ns of a tensor in the crack frame (any normal)."""
+    rng = np.random.default_rng(5)
+    normals = rng.standard_normal((4, 3))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    normals[0] = [1.0, 0.0, 0.0]
+    for n, P in zip(normals, crack_shear_projectors(normals)):
+        np.testing.assert_allclose(P, P.T, atol=1e-14)
+        np.testing.assert_allclose(P @ P, P, atol=1e-14)
+        assert np.trace(P) == pytest.approx(2.0, abs=1e-14)
+        np.testing.assert_allclose(P @ mandel_dyads(n)[0], 0.0, atol=1e-14)
+        np.testing.assert_allclose(P @ np.array([1.0, 1, 1, 0, 0, 0]), 0.0, atol=1e-14)
+    P = crack_shear_projectors(np.array([1.0, 0.0, 0.0]))[0]        # n = x: the xy and xz shears
+    np.testing.assert_allclose(np.diag(P), [0, 0, 0, 0, 1, 1], atol=1e-14)
+
+
+def test_shear_retention_keeps_beta_g_across_an_open_crack():
+    """Cracked along x and open: a shear γ_xz adds τ = β G γ; the crack-parallel and normal
+    responses are those of full retention; β outside (0, 1] is refused."""
+    G = E / (2.0 * (1.0 + NU))
+    eps, _ = _uniaxial_strain_of(FixedSmearedCrack(E, NU, STRAIN, STRESS, 1), 5e-4, np.array([1.0, 0.0, 0.0]))
+    d = np.zeros(6)
+    d[4] = np.sqrt(2.0) * 1e-5                     # γ_xz = 2e-5
+    dz = np.zeros(6)
+    dz[2] = 1e-9
+    out = {}
+    for beta in (1.0, 0.25):
+        m = FixedSmearedCrack(E, NU, STRAIN, STRESS, 1, shear_retention=beta)
+        s0 = np.array(m.update(eps[None]).stress[0])
+        m.advance()
+        ds = np.array(m.update((eps + d)[None]).stress[0]) - s0
+        assert ds[4] / np.sqrt(2.0) == pytest.approx(beta * G * 2e-5, rel=1e-9)
+        out[beta] = (s0, (np.array(m.update((eps + dz)[None]).stress[0]) - s0)[2])
+    np.testing.assert_allclose(out[0.25][0], out[1.0][0], atol=1e-12)
+    assert out[0.25][1] == pytest.approx(out[1.0][1], rel=1e-9)
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(InputError, match="shear_retention"):
+            FixedSmearedCrack(E, NU, STRAIN, STRESS, 1, shear_retention=bad)

@@ -19,8 +19,8 @@ from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.fe2.material import GaussPointMaterial
 from hcg_fe2.ldpm.mandel import mandel_dyads, mandel_to_tensor_rows
 
-__all__ = ["isotropic_tangent", "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening", "RankineDamage",
-           "FixedSmearedCrack"]
+__all__ = ["isotropic_tangent", "crack_shear_projectors", "IsotropicElastic", "LDPMHomogenizedElastic",
+           "DamageHardening", "RankineDamage", "FixedSmearedCrack"]
 
 
 def isotropic_tangent(E: float, nu: float) -> np.ndarray:
@@ -256,6 +256,22 @@ class RankineDamage(GaussPointMaterial):
         return {"damage": self._damage(self._state["kappa"])[0]}
 
 
+def crack_shear_projectors(normals) -> np.ndarray:
+    """(k, 6, 6) projectors Σ_s T_s ⊗ T_s on the two unit Mandel shear modes
+    ``T_s = (n ⊗ s + s ⊗ n)/√2`` of the planes with unit normals n (s: an orthonormal pair ⟂ n;
+    the sum does not depend on which), from ``(n + s) ⊗ (n + s) − (n − s) ⊗ (n − s) = 2 (n ⊗ s + s ⊗ n)``."""
+    n = np.asarray(normals, float).reshape(-1, 3)
+    helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    s1 = np.cross(n, helper)
+    s1 /= np.linalg.norm(s1, axis=1)[:, None]
+    s2 = np.cross(n, s1)
+    P = np.zeros((n.shape[0], 6, 6))
+    for s in (s1, s2):
+        T = (mandel_dyads(n + s) - mandel_dyads(n - s)) / (2.0 * np.sqrt(2.0))
+        P += np.einsum("ia,ib->iab", T, T)
+    return P
+
+
 class FixedSmearedCrack(RankineDamage):
     """A fixed smeared crack with the uniaxial curve of :class:`RankineDamage` (Rots 1988).
 
@@ -282,14 +298,27 @@ class FixedSmearedCrack(RankineDamage):
     Tangent: ``C − (C N) ⊗ (N C)/(N·C·N + k)`` with k = t'(e) on loading, the secant on
     unloading; C while the crack is closed or absent.
 
+    ``shear_retention`` β < 1 gives the crack an elastic shear strain as well (the constant
+    shear retention factor of Rots 1988): a cracked point keeps β G across its crack, open or
+    closed. With the isotropic C the crack's shear decouples from its opening, so the stress is
+    ``σ − (1 − β) 2G P ε`` and the tangent loses ``(1 − β) 2G P``, P the projector on the two
+    Mandel shear modes ``sym(n ⊗ s)·√2`` of the crack (s ⟂ n). The crack forms where the normal
+    is a principal direction of ε, so the stress is continuous at cracking. The shear crack
+    strain is reversible and dissipates nothing.
+
     Args: those of :class:`RankineDamage` (its checks of the curve make ``κ − f/E``
-        non-decreasing).
+        non-decreasing), and ``shear_retention`` β in (0, 1] (1: full retention, the default).
     """
 
     name = "fixed_smeared_crack"
 
-    def __init__(self, E: float, nu: float, curve_strain, curve_stress, n_points: int, global_index=None):
+    def __init__(self, E: float, nu: float, curve_strain, curve_stress, n_points: int, global_index=None,
+                 shear_retention: float = 1.0):
         super().__init__(E, nu, curve_strain, curve_stress, n_points, global_index)
+        beta = float(shear_retention)
+        if not (0.0 < beta <= 1.0):
+            raise InputError(f"fixed_smeared_crack: shear_retention = {shear_retention!r} must be in (0, 1]")
+        self.shear_retention = beta
         k, f = self.curve_strain, self.curve_stress
         e = np.maximum(k - f / self.E, 0.0)       # does not fall: the secant f/κ ≤ E does not rise
         tiny = 1e-9 * float(k[-1])
@@ -385,6 +414,12 @@ class FixedSmearedCrack(RankineDamage):
         tangent = np.broadcast_to(C, (k, 6, 6)).copy()
         if open_.any():
             tangent[open_] -= np.einsum("ia,ib->iab", CN[open_], CN[open_]) / (b[open_] + stiff[open_])[:, None, None]
+        if self.shear_retention < 1.0 and cracked.any():
+            i = np.flatnonzero(cracked)
+            P = crack_shear_projectors(normal[i])
+            loss = (1.0 - self.shear_retention) * C[3, 3] * P          # C[3, 3] = 2G (Mandel)
+            stress[i] -= np.einsum("iab,ib->ia", loss, strain[i])
+            tangent[i] -= loss
         return stress, tangent, np.ones(k, bool), {"crack_normal": normal, "crack_strain": emax}
 
     def cell_fields(self):
