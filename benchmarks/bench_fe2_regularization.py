@@ -467,7 +467,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
 
     def factory(n, gi):
         if args.concrete == "rankine_damage":      # the local continuum with the RVE's tensile curve
-            m = continuum_material(args.rankine_crack, args.rankine, n, gi, elastic)
+            m = continuum_material(args.rankine_crack, args.rankine, n, gi, elastic, args.shear_retention)
             if not post_peak:
                 return m
             return KappaSwitchBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
@@ -589,6 +589,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     return {"element_size": h, "regularization": regularization, "concrete": args.concrete,
             "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
             "rankine_crack": args.rankine_crack if args.concrete == "rankine_damage" else "",
+            "shear_retention": args.shear_retention if args.rankine_crack == "fixed" else None,
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
             "band_split": args.band_split if post_peak else "", "aligned": bool(getattr(args, "aligned", False)),
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
@@ -650,24 +651,26 @@ def save_ligament_history(args, h, rows, vertices, global_index, comm):
     tmp.replace(path)
 
 
-def continuum_material(crack, rankine, n, global_index, elastic=None):
+def continuum_material(crack, rankine, n, global_index, elastic=None, shear_retention=1.0):
     """The local continuum with the RVE's tension curve ``rankine`` (E, ν, strains, stresses):
     ``crack = "isotropic"`` the Rankine damage (:class:`ZonedRankineDamage`, ``elastic`` its cells
-    kept elastic), ``"fixed"`` the fixed smeared crack with full shear retention
+    kept elastic), ``"fixed"`` the fixed smeared crack with shear retention ``shear_retention``
     (:class:`~hcg_fe2.fe2.analytic_materials.FixedSmearedCrack`)."""
     if crack == "fixed":
-        return FixedSmearedCrack(*rankine, n, global_index)
+        return FixedSmearedCrack(*rankine, n, global_index, shear_retention=shear_retention)
     return ZonedRankineDamage(*rankine, n, global_index, elastic=elastic)
 
 
-def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isotropic", split=BAND_SPLIT):
+def replay_continuum(record, rankine, box_length, tolerance, switch, crack="isotropic", split=BAND_SPLIT,
+                     shear_retention=1.0):
     """Drive the Rankine continuum (``crack``: :func:`continuum_material`) in its post-peak band
     (:class:`KappaSwitchBand`, the cells' own vertices for the projected band width) through the
     committed macro strains of a ``--ligament-history`` record, increment by increment; returns
     (stress (T, k, 6), band (T, k)) — what the continuum answers to the same strain histories."""
     verts = np.asarray(record["vertices"], float)
     k = verts.shape[0]
-    m = KappaSwitchBand(continuum_material(crack, rankine, k, np.asarray(record["global_index"])),
+    m = KappaSwitchBand(continuum_material(crack, rankine, k, np.asarray(record["global_index"]),
+                                           shear_retention=shear_retention),
                         tolerance=tolerance, cell_vertices=verts, box_length=box_length, switch=switch, split=split)
     stress, band = [], []
     for e in np.asarray(record["strain"], float):
@@ -702,7 +705,7 @@ def replay(args, spec):
     for path in args.replay:
         rec = dict(np.load(path))
         cont, band = replay_continuum(rec, rankine, spec.box_length, args.band_tolerance, args.band_switch,
-                                      args.rankine_crack, args.band_split)
+                                      args.rankine_crack, args.band_split, args.shear_retention)
         a, b = section_resultants(rec, rec["stress"]), section_resultants(rec, cont)
         k = int(np.argmax(rec["F"]))
         print(f"{path}: {rec['strain'].shape[1]} cells within {float(rec['window']):g} mm of mid-span, "
@@ -797,7 +800,8 @@ def plot(results, path, title):
                       + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
                       + (", secant split" if r.get("band_split") == "secant" else "")
                       + (", aligned mesh" if r.get("aligned") else "")
-                      + ((", fixed-crack continuum" if r.get("rankine_crack") == "fixed" else ", Rankine continuum")
+                      + ((f", fixed-crack continuum (β = {r.get('shear_retention') or 1.0:g})"
+                          if r.get("rankine_crack") == "fixed" else ", Rankine continuum")
                          if rk else "")
                       + (f", {r['rankine_prepeak']} pre-peak" if rk and r.get("rankine_prepeak") not in (None, "", "rve")
                          else ""))
@@ -844,8 +848,9 @@ def merge(args):
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
     for key in sorted({_variant(r) for r in results}):
-        mat, reg, switch, pre, crack = key
-        pre = ", ".join(x for x in (pre, "fixed crack" if crack == "fixed" else "") if x)
+        mat, reg, switch, pre, crack, beta, split, aligned = key
+        pre = ", ".join(x for x in (pre, f"fixed crack, β = {beta:g}" if crack == "fixed" else "",
+                                    "secant split" if split == "secant" else "", "aligned" if aligned else "") if x)
         rs = [r for r in results if _variant(r) == key]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
@@ -864,10 +869,11 @@ def _concrete(r) -> str:
 
 
 def _variant(r) -> tuple:
-    """(concrete, regularization, band switch, Rankine pre-peak, crack model) of a run record: the
-    runs whose mesh spread is compared."""
+    """(concrete, regularization, band switch, Rankine pre-peak, crack model, shear retention, band
+    split, aligned mesh) of a run record: the runs whose mesh spread is compared."""
     return (_concrete(r), r["regularization"], r.get("band_switch") or "", r.get("rankine_prepeak") or "",
-            r.get("rankine_crack") or "")
+            r.get("rankine_crack") or "", float(r.get("shear_retention") or 1.0), r.get("band_split") or "",
+            bool(r.get("aligned")))
 
 
 def work_until(curve, u_end):
@@ -963,6 +969,9 @@ def main(argv=None):
                     help="rankine_damage (and --replay): isotropic damage, or a fixed smeared crack with the same "
                          "curve that keeps the stiffness along and across its plane (full shear retention: a "
                          "stress-locking probe)")
+    ap.add_argument("--shear-retention", type=float, default=1.0, metavar="BETA",
+                    help="--rankine-crack fixed: the crack's shear retention factor β in (0, 1] (a cracked point keeps "
+                         "β G across its crack; default 1, full retention)")
     ap.add_argument("--ligament-history", type=float, default=0.0, metavar="MM",
                     help="notched/bending: record the committed strain, stress and band flag of the cells whose "
                          "centroid lies within MM of the mid-span plane, per increment (OUT/ligament_history_h*.npz)")
@@ -1005,6 +1014,9 @@ def main(argv=None):
                                               not args.peak_fields and args.elastic_near_load == 0.0):
         ap.error("--rankine-crack fixed: only with --concrete rankine_damage or --replay, and without "
                  "--peak-fields and --elastic-near-load")
+    if not (0.0 < args.shear_retention <= 1.0) or (args.shear_retention != 1.0 and args.rankine_crack != "fixed"):
+        ap.error(f"--shear-retention = {args.shear_retention:g}: must lie in (0, 1], and differ from 1 only with "
+                 f"--rankine-crack fixed")
     if args.concrete == "rankine_damage" and (args.case == "tension" or "crack_band" in args.regularizations):
         ap.error("--concrete rankine_damage: only --case notched/bending with --regularizations none "
                  "and/or crack_band_post_peak")
