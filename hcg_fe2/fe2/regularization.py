@@ -120,30 +120,29 @@ def check_band_tolerance(value, regularization: str) -> float:
     return float(value)
 
 
+def _check_band_choice(key: str, value, choices, default: str, regularization: str) -> str:
+    """A ``[material] <key>`` choice of the post-peak band (None: not given, ``default``), checked
+    against ``choices`` and the regularization (InputError)."""
+    if value is None:
+        return default
+    if value not in choices:
+        raise InputError(f"material.{key} = {value!r} is unknown; allowed: {', '.join(choices)}")
+    if regularization != "crack_band_post_peak":
+        raise InputError(f"material.{key} = {value!r} needs material.regularization = "
+                         f"'crack_band_post_peak' (got {regularization!r})")
+    return str(value)
+
+
 def check_band_switch(value, regularization: str) -> str:
     """The ``[material] crack_band_switch`` value (None: not given, BAND_SWITCH), checked against
     the regularization (InputError)."""
-    if value is None:
-        return BAND_SWITCH
-    if value not in BAND_SWITCHES:
-        raise InputError(f"material.crack_band_switch = {value!r} is unknown; allowed: {', '.join(BAND_SWITCHES)}")
-    if regularization != "crack_band_post_peak":
-        raise InputError(f"material.crack_band_switch = {value!r} needs material.regularization = "
-                         f"'crack_band_post_peak' (got {regularization!r})")
-    return str(value)
+    return _check_band_choice("crack_band_switch", value, BAND_SWITCHES, BAND_SWITCH, regularization)
 
 
 def check_band_split(value, regularization: str) -> str:
     """The ``[material] crack_band_split`` value (None: not given, BAND_SPLIT), checked against
     the regularization (InputError)."""
-    if value is None:
-        return BAND_SPLIT
-    if value not in BAND_SPLITS:
-        raise InputError(f"material.crack_band_split = {value!r} is unknown; allowed: {', '.join(BAND_SPLITS)}")
-    if regularization != "crack_band_post_peak":
-        raise InputError(f"material.crack_band_split = {value!r} needs material.regularization = "
-                         f"'crack_band_post_peak' (got {regularization!r})")
-    return str(value)
+    return _check_band_choice("crack_band_split", value, BAND_SPLITS, BAND_SPLIT, regularization)
 
 
 def secant_factors(strain, stress, C) -> np.ndarray:
