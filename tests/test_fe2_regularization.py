@@ -212,6 +212,15 @@ def test_config_builds_the_post_peak_band_over_the_adaptive_rves():
     with pytest.raises(InputError, match="material.crack_band_switch = 'bifurcation' needs material.regularization"):
         resolve_config(config={**cfg, "material": {**cfg["material"], "regularization": "crack_band",
                                                    "crack_band_switch": "bifurcation"}})
+    assert m.split == mp.split == "elastic"                                      # the default
+    sec = build_material_factory(resolve_config(config={**cfg, "material": {**cfg["material"],
+                                                                         "crack_band_split": "secant"}}), mm)
+    assert sec(gi.size, gi).split == "secant"
+    with pytest.raises(InputError, match="material.crack_band_split = 'tangent' is unknown; allowed: elastic, secant"):
+        resolve_config(config={**cfg, "material": {**cfg["material"], "crack_band_split": "tangent"}})
+    with pytest.raises(InputError, match="material.crack_band_split = 'secant' needs material.regularization"):
+        resolve_config(config={**cfg, "material": {**cfg["material"], "regularization": "crack_band",
+                                                   "crack_band_split": "secant"}})
 
 
 # ----------------------------------------------------------------------------------------------
