@@ -283,8 +283,9 @@ class PostPeakCrackBand(MaterialWrapper):
         split: ``"elastic"`` (the default: recoverable strain C⁻¹σ) or ``"secant"`` (C⁻¹σ/g).
 
     State (committed, named): ``band`` (bool, switched), ``band_factor`` s (fixed, or set at the
-    switch), ``band_secant`` g (1 with ``split = "elastic"``), ``band_strain`` ε_p, ``band_rve_strain`` e_p, ``band_stress`` σ_p, ``rve_strain`` e and
-    ``rve_tangent`` D of the committed increment;
+    switch), ``band_secant`` g (1 with ``split = "elastic"``), ``band_strain`` ε_p,
+    ``band_rve_strain`` e_p, ``band_stress`` σ_p, ``rve_strain`` e and ``rve_tangent`` D of the
+    committed increment;
     :meth:`state` adds the concrete's under ``"concrete.<name>"``.
     """
 
