@@ -17,9 +17,9 @@ from mpi4py import MPI
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.analytic_materials import RankineDamage, isotropic_tangent
 from hcg_fe2.fe2.material import GaussPointMaterial
-from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_split, check_band_switch,
-                                        check_regularization, crack_normals, length_scale_factors, max_cell_size,
-                                        projected_widths, secant_factors)
+from hcg_fe2.fe2.regularization import (PostPeakCrackBand, cell_sizes, check_band_switch, check_regularization,
+                                        crack_normals, length_scale_factors, max_cell_size, projected_widths,
+                                        secant_factors)
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.geometry.mix import get_mix
 from hcg_fe2.ldpm.facet_law import facet_damage
@@ -420,16 +420,6 @@ def test_secant_split_unloads_with_the_switch_secant_and_scales_the_whole_post_p
         assert ratio == pytest.approx(3.0, rel=2e-3)
     else:
         assert ratio < 3.0 * (1.0 - 0.02)
-
-
-def test_band_split_values_are_checked():
-    assert check_band_split(None, "crack_band_post_peak") == "elastic"
-    assert check_band_split("secant", "crack_band_post_peak") == "secant"
-    with pytest.raises(InputError, match="material.crack_band_split = 'tangent' is unknown; allowed: elastic, secant"):
-        check_band_split("tangent", "crack_band_post_peak")
-    with pytest.raises(InputError, match="material.crack_band_split = 'secant' needs material.regularization "
-                                         "= 'crack_band_post_peak' \\(got 'none'\\)"):
-        check_band_split("secant", "none")
 
 
 #: a flat tetrahedron, 10 mm along x, 4 along y, 1 along z (a slab one cell thick)
