@@ -591,7 +591,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "rankine_crack": args.rankine_crack if args.concrete == "rankine_damage" else "",
             "shear_retention": args.shear_retention if args.rankine_crack == "fixed" else None,
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
-            "band_split": args.band_split if post_peak else "", "aligned": bool(getattr(args, "aligned", False)),
+            "band_split": args.band_split if post_peak else "", "aligned": bool(args.aligned),
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
             "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
@@ -793,7 +793,8 @@ def plot(results, path, title):
         linear = rk and r.get("rankine_prepeak") == "linear"
         style = (":" if linear else "-.") if rk else LINE_STYLES.get(r["regularization"], "-")
         ax.plot(c[:, 0], c[:, 1] / 1e3, style, color=colors[r["element_size"]],
-                marker="x" if r.get("aligned") else (None if rk else "."), markevery=max(1, len(c) // 20),
+                marker="x" if r.get("aligned") else (None if rk else "."),
+                markevery=max(1, len(c) // 20) if r.get("aligned") else 1,
                 lw=1.0 if rk else 1.5,
                 label=f"h = {r['element_size']:g} mm ({r['cells']} cells), {r['regularization']}"
                       + (", forward Euler" if r.get("scheme") == "forward_euler" else "")
