@@ -175,7 +175,7 @@ from hcg_fe2.fe2.regularization import (BAND_SPLIT, BAND_SPLITS, BAND_SWITCH, BA
                                         PostPeakCrackBand, cell_sizes, length_scale_factors)
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
 from hcg_fe2.fe2.adaptive import AdaptiveMaterial
-from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, RankineDamage, isotropic_tangent
+from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, MicroplaneDamage, RankineDamage, isotropic_tangent
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial
 from hcg_fe2.cg.calibration import History, rve_response
 from hcg_fe2.geometry.mix import get_mix
@@ -580,7 +580,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     # the Rankine continuum: cells past the peak of their curve (damage beyond its peak value)
     # that never switched, i.e. that soften without the band
     unswitched = 0
-    if args.concrete == "rankine_damage" and "damage" in fields:
+    if args.concrete == "rankine_damage" and args.rankine_crack == "isotropic" and "damage" in fields:
         E, k, f = args.rankine[0], np.array(args.rankine[2]), np.array(args.rankine[3])
         d_peak = 1.0 - f.max() / (E * k[int(np.argmax(f))])
         unswitched = comm.allreduce(int(np.sum((fields["damage"] > d_peak + 1e-9) & ~on)))
@@ -655,7 +655,10 @@ def continuum_material(crack, rankine, n, global_index, elastic=None, shear_rete
     """The local continuum with the RVE's tension curve ``rankine`` (E, ν, strains, stresses):
     ``crack = "isotropic"`` the Rankine damage (:class:`ZonedRankineDamage`, ``elastic`` its cells
     kept elastic), ``"fixed"`` the fixed smeared crack with shear retention ``shear_retention``
-    (:class:`~hcg_fe2.fe2.analytic_materials.FixedSmearedCrack`)."""
+    (:class:`~hcg_fe2.fe2.analytic_materials.FixedSmearedCrack`), ``"microplane"`` damage on 21
+    directions matched to the curve's peak (:class:`~hcg_fe2.fe2.analytic_materials.MicroplaneDamage`)."""
+    if crack == "microplane":
+        return MicroplaneDamage.matched(*rankine, n, global_index)
     if crack == "fixed":
         return FixedSmearedCrack(*rankine, n, global_index, shear_retention=shear_retention)
     return ZonedRankineDamage(*rankine, n, global_index, elastic=elastic)
@@ -802,7 +805,8 @@ def plot(results, path, title):
                       + (", secant split" if r.get("band_split") == "secant" else "")
                       + (", aligned mesh" if r.get("aligned") else "")
                       + ((f", fixed-crack continuum (β = {r.get('shear_retention') or 1.0:g})"
-                          if r.get("rankine_crack") == "fixed" else ", Rankine continuum")
+                          if r.get("rankine_crack") == "fixed" else
+                          ", microplane continuum" if r.get("rankine_crack") == "microplane" else ", Rankine continuum")
                          if rk else "")
                       + (f", {r['rankine_prepeak']} pre-peak" if rk and r.get("rankine_prepeak") not in (None, "", "rve")
                          else ""))
@@ -966,10 +970,11 @@ def main(argv=None):
     ap.add_argument("--peak-fields", action="store_true",
                     help="rankine_damage: write the state at the peak load (OUT/peak_fields_h*.npz) and print the "
                          "mid-span section (stress, opening, extent of the damaged zone per height)")
-    ap.add_argument("--rankine-crack", choices=("isotropic", "fixed"), default="isotropic",
-                    help="rankine_damage (and --replay): isotropic damage, or a fixed smeared crack with the same "
+    ap.add_argument("--rankine-crack", choices=("isotropic", "fixed", "microplane"), default="isotropic",
+                    help="rankine_damage (and --replay): isotropic damage; a fixed smeared crack with the same "
                          "curve that keeps the stiffness along and across its plane (full shear retention: a "
-                         "stress-locking probe)")
+                         "stress-locking probe); or damage on 21 microplanes matched to the curve's peak (cracks in "
+                         "every direction the strain opens, keeps the rest)")
     ap.add_argument("--shear-retention", type=float, default=1.0, metavar="BETA",
                     help="--rankine-crack fixed: the crack's shear retention factor β in (0, 1] (a cracked point keeps "
                          "β G across its crack; default 1, full retention)")
@@ -1011,10 +1016,10 @@ def main(argv=None):
                  f"rankine_damage")
     if args.peak_fields and args.concrete != "rankine_damage":
         ap.error("--peak-fields: only with --concrete rankine_damage")
-    if args.rankine_crack == "fixed" and not ((args.concrete == "rankine_damage" or args.replay) and
-                                              not args.peak_fields and args.elastic_near_load == 0.0):
-        ap.error("--rankine-crack fixed: only with --concrete rankine_damage or --replay, and without "
-                 "--peak-fields and --elastic-near-load")
+    if args.rankine_crack != "isotropic" and not ((args.concrete == "rankine_damage" or args.replay) and
+                                                  not args.peak_fields and args.elastic_near_load == 0.0):
+        ap.error(f"--rankine-crack {args.rankine_crack}: only with --concrete rankine_damage or --replay, and "
+                 f"without --peak-fields and --elastic-near-load")
     if not (0.0 < args.shear_retention <= 1.0) or (args.shear_retention != 1.0 and args.rankine_crack != "fixed"):
         ap.error(f"--shear-retention = {args.shear_retention:g}: must lie in (0, 1], and differ from 1 only with "
                  f"--rankine-crack fixed")

@@ -14,9 +14,9 @@ state, three probes are evaluated without committing them:
   g = σ:ε / (ε:C:ε) of the committed state: a damage material unloads with g, a plastic one
   with 1 (the two ``[material] crack_band_split`` choices, docs/fe2.md "Post-peak crack band");
 
-and the same for the two local continua with the RVE's uniaxial-stress tension curve along x
+and the same for the three local continua with the RVE's uniaxial-stress tension curve along x
 (``RankineDamage``: isotropic damage; ``FixedSmearedCrack``: a fixed crack with full shear
-retention). Prints σ_xx and its peak, the committed tangent's D_xx, D_zz, D_xzxz over the elastic
+retention; ``MicroplaneDamage``: damage on 21 directions, matched to the curve's peak). Prints σ_xx and its peak, the committed tangent's D_xx, D_zz, D_xzxz over the elastic
 C, and the secant ratios of the probes. The crack band of docs/fe2.md ("Objective softening")
 lets a band cell open its crack by its own strain; what the cell's material keeps along and across
 that crack decides how much stress a P1 band cell transfers through strain components that are
@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_fe2_regularization import rankine_parameters  # noqa: E402
-from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, RankineDamage  # noqa: E402
+from hcg_fe2.fe2.analytic_materials import FixedSmearedCrack, MicroplaneDamage, RankineDamage  # noqa: E402
 from hcg_fe2.fe2.rve_material import RVELibrary, RVEMaterial  # noqa: E402
 from hcg_fe2.geometry.mix import get_mix  # noqa: E402
 from hcg_fe2.ldpm.material import get_material  # noqa: E402
@@ -95,7 +95,8 @@ def main(argv=None):
     curve = rankine_parameters(spec)
     rows = {"RVE (L = 48 mm)": probe(RVEMaterial(lib, 1, np.array([0]), None), args.strain, args.increments, C),
             "RankineDamage": probe(RankineDamage(*curve, 1), args.strain, args.increments, C),
-            "FixedSmearedCrack": probe(FixedSmearedCrack(*curve, 1), args.strain, args.increments, C)}
+            "FixedSmearedCrack": probe(FixedSmearedCrack(*curve, 1), args.strain, args.increments, C),
+            "MicroplaneDamage": probe(MicroplaneDamage.matched(*curve, 1), args.strain, args.increments, C)}
     print(f"uniaxial strain ε_xx = {args.strain:.2e} ({args.increments} increments), ratios to the RVE's elastic C "
           f"(C_xx = {C[0, 0]:.0f}, C_zz = {C[2, 2]:.0f}, C_xzxz = {C[4, 4]:.0f} MPa)")
     print("  material            σxx / peak (MPa)   tangent xx / zz / xzxz    Δε_zz secant   shear secant at ε_xz = "

@@ -7,8 +7,10 @@ periodic RVE: :func:`hcg_fe2.fe2.rve_material.homogenized_elastic_material`),
 :class:`DamageHardening` (a small history-dependent test model with a consistent non-symmetric
 tangent, used where an RVE would be too slow for a unit test), :class:`RankineDamage` (a local
 softening continuum with a tabulated uniaxial curve, e.g. an RVE's: the reference against which
-the macro mesh and the crack band are checked without RVE solves) and :class:`FixedSmearedCrack`
-(the same curve as a fixed smeared crack that keeps the stiffness along and across its plane).
+the macro mesh and the crack band are checked without RVE solves), :class:`FixedSmearedCrack`
+(the same curve as a fixed smeared crack that keeps the stiffness along and across its plane)
+and :class:`MicroplaneDamage` (the same curve as damage on 21 directions: a crack in every
+direction the strain opens, the rest of the stiffness kept).
 Mandel notation (``hcg_fe2.ldpm.mandel``).
 """
 from __future__ import annotations
@@ -19,8 +21,9 @@ from hcg_fe2.errors import InputError, require_positive, require_range
 from hcg_fe2.fe2.material import GaussPointMaterial
 from hcg_fe2.ldpm.mandel import mandel_dyads, mandel_to_tensor_rows
 
-__all__ = ["isotropic_tangent", "crack_shear_projectors", "IsotropicElastic", "LDPMHomogenizedElastic",
-           "DamageHardening", "RankineDamage", "FixedSmearedCrack"]
+__all__ = ["isotropic_tangent", "crack_shear_projectors", "microplane_directions", "uniaxial_stress_path",
+           "IsotropicElastic", "LDPMHomogenizedElastic", "DamageHardening", "RankineDamage", "FixedSmearedCrack",
+           "MicroplaneDamage"]
 
 
 def isotropic_tangent(E: float, nu: float) -> np.ndarray:
@@ -424,3 +427,145 @@ class FixedSmearedCrack(RankineDamage):
 
     def cell_fields(self):
         return {"crack_strain": self._state["crack_strain"]}
+
+
+# ----------------------------------------------------------------------------------------------
+# damage on many directions: a microplane continuum with the same curve
+# ----------------------------------------------------------------------------------------------
+
+def microplane_directions() -> tuple[np.ndarray, np.ndarray]:
+    """(21, 3) unit normals and (21,) weights (sum 1) of the 21-direction formula of Bažant & Oh
+    (1986) on the half sphere: the 3 axes, the 6 face diagonals and 12 directions (±a, ±a, b) and
+    their permutations, b = √(1 − 2a²). ``Σ w g(n)`` is the mean of g over the sphere, exact for
+    the polynomials of degree ≤ 9 that are even in n (``tests/test_microplane_damage.py``)."""
+    a = 0.3879073040668077
+    b = np.sqrt(1.0 - 2.0 * a * a)
+    axes = np.eye(3)
+    diag = np.array([[1, 1, 0], [1, -1, 0], [1, 0, 1], [1, 0, -1], [0, 1, 1], [0, 1, -1]]) / np.sqrt(2.0)
+    third = np.array([np.insert(np.array([a * s1, a * s2]), pos, b)
+                      for pos in range(3) for s1 in (1.0, -1.0) for s2 in (1.0, -1.0)])
+    normals = np.vstack([axes, diag, third])
+    w = 2.0 * np.concatenate([np.full(3, 0.02652142440931876), np.full(6, 0.01993014763119927),
+                              np.full(12, 0.02507123674873734)])
+    return normals, w
+
+
+class MicroplaneDamage(RankineDamage):
+    """Damage on 21 directions with the uniaxial curve of :class:`RankineDamage`: a microplane
+    continuum with the kinematic constraint and one scalar damage per direction (Carol, Jirásek &
+    Bažant 2001; Kuhl, Ramm & de Borst 2000).
+
+    The normal and tangential strains of the plane with unit normal n are ``ε_N = N·ε`` (N the
+    Mandel vector of n ⊗ n) and ``ε_T = ε n − ε_N n``; the plane's effective stress is
+    ``s = C_n ε`` with ``C_n = E_N N ⊗ N + ½ E_T P_n`` (P_n: :func:`crack_shear_projectors`,
+    ``ε·P_n·ε = 2 |ε_T|²``), and
+
+        ``σ = 3 Σ_k w_k (1 − d_k) C_{n_k} ε``        (virtual work over the half sphere),
+
+    over the directions and weights of :func:`microplane_directions`. ``E_N = E/(1 − 2ν)`` and
+    ``E_T = (10 G − 2 E_N)/3`` give the isotropic C of (E, ν) exactly (so ν ≤ 1/4). A plane
+    damages in tension only: ``κ_k = max(κ_k, ε_N)``, ``d_k = D(κ_k / b)`` with D the damage of
+    :class:`RankineDamage` for the same curve, and ``b`` (``strain_scale``) the factor that gives
+    the uniaxial-stress path the curve's peak stress (:meth:`matched`). Damage reduces the plane's
+    normal and shear stiffness alike, and a point unloads along its secant.
+
+    Loaded in one direction, the planes facing it crack; the others keep their stiffness. So the
+    point keeps much of its stiffness along the crack plane and some across it in shear, as a
+    cracked RVE does, but unlike :class:`FixedSmearedCrack` it goes on cracking in whatever
+    direction the strain opens next (docs/fe2.md, "What the RVE's crack keeps and the
+    continuum's does not").
+
+    Tangent on loading: ``3 Σ_k w_k [(1 − d_k) C_k − d_k' (C_k ε) ⊗ N_k]`` (d_k' = dd/dκ on the
+    planes whose κ grows), non-symmetric.
+
+    Args: those of :class:`RankineDamage` (ν in (−1, 1/4]), and ``strain_scale`` b > 0.
+    """
+
+    name = "microplane_damage"
+
+    def __init__(self, E: float, nu: float, curve_strain, curve_stress, n_points: int, global_index=None,
+                 strain_scale: float = 1.0):
+        super().__init__(E, nu, curve_strain, curve_stress, n_points, global_index)
+        if not nu <= 0.25:
+            raise InputError(f"microplane_damage: nu = {nu:g} must be ≤ 0.25 (the tangential plane stiffness "
+                             f"E_T = E (1 − 4ν)/((1 + ν)(1 − 2ν)) would be negative)")
+        self.strain_scale = require_positive("microplane_damage: strain_scale", strain_scale)
+        self.normals, self.weights = microplane_directions()
+        G = self.E / (2.0 * (1.0 + nu))
+        self.E_N = self.E / (1.0 - 2.0 * nu)
+        self.E_T = (10.0 * G - 2.0 * self.E_N) / 3.0
+        self.N = mandel_dyads(self.normals)                                   # (21, 6)
+        self.C_planes = (self.E_N * np.einsum("ka,kb->kab", self.N, self.N)
+                         + 0.5 * self.E_T * crack_shear_projectors(self.normals))  # (21, 6, 6)
+        self.C = 3.0 * np.einsum("k,kab->ab", self.weights, self.C_planes)
+
+    @classmethod
+    def matched(cls, E, nu, curve_strain, curve_stress, n_points, global_index=None, increments=400):
+        """The material whose uniaxial-stress path peaks at the curve's peak stress (b by
+        bisection to 1e-6 of the peak; :func:`uniaxial_stress_path` with ``increments`` steps
+        to 1.5 × the curve's peak strain)."""
+        k, f = np.asarray(curve_strain, float), np.asarray(curve_stress, float)
+        target, kp = float(f.max()), float(k[int(np.argmax(f))])
+        strains = np.linspace(0.0, 1.5 * kp, increments + 1)[1:]
+
+        def peak(b):
+            m = cls(E, nu, k, f, 1, strain_scale=b)
+            return float(uniaxial_stress_path(m, strains)[0].max())
+
+        lo, hi = 0.25, 4.0
+        if not (peak(lo) < target < peak(hi)):
+            raise InputError("microplane_damage: no strain_scale in [0.25, 4] matches the curve's peak stress")
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            pm = peak(mid)
+            if abs(pm - target) <= 1e-6 * target:
+                break
+            lo, hi = (mid, hi) if pm < target else (lo, mid)
+        return cls(E, nu, k, f, n_points, global_index, strain_scale=mid)
+
+    def _initial_state(self, n):
+        return {"plane_kappa": np.zeros((n, 21))}
+
+    def _evaluate(self, strain, state, points):
+        eN = strain @ self.N.T                                                # (k, 21)
+        old = state["plane_kappa"]
+        loading = eN > old
+        kappa = np.where(loading, eN, old)
+        b = self.strain_scale
+        d, dd = self._damage(kappa / b)
+        dd = dd / b
+        s = np.einsum("pab,ib->ipa", self.C_planes, strain)                   # (k, 21, 6) plane stresses
+        w3 = 3.0 * self.weights
+        intact = w3 * (1.0 - d)                                               # (k, 21)
+        stress = np.einsum("ip,ipa->ia", intact, s)
+        tangent = (intact @ self.C_planes.reshape(21, 36)).reshape(-1, 6, 6) - np.matmul(
+            ((w3 * dd * loading)[:, :, None] * s).transpose(0, 2, 1), self.N)
+        return stress, tangent, np.ones(strain.shape[0], bool), {"plane_kappa": kappa}
+
+    def cell_fields(self):
+        d = self._damage(self._state["plane_kappa"] / self.strain_scale)[0]
+        return {"damage": d.max(axis=1)}
+
+
+def uniaxial_stress_path(material: GaussPointMaterial, strains, tolerance: float = 1e-10, iterations: int = 25):
+    """σ₁₁ (n,) and the lateral strains (n, 2) of a one-point ``material`` driven through the
+    axial strains ``strains`` (n,) along x with the other stresses zero (Newton on ε₂₂, ε₃₃ per
+    step, the shear strains held at 0; each step committed). Raises InputError if a step does
+    not converge to ``tolerance`` × the axial stress."""
+    lateral = np.zeros(2)
+    s11, lat = [], []
+    for e in np.asarray(strains, float):
+        eps = np.zeros((1, 6))
+        for _ in range(iterations):
+            eps[0, 0], eps[0, 1:3] = e, lateral
+            r = material.update(eps)
+            st, D = r.stress[0], r.tangent[0].reshape(6, 6)
+            if np.max(np.abs(st[1:3])) <= tolerance * max(abs(st[0]), 1e-12):
+                break
+            lateral = lateral - np.linalg.solve(D[1:3, 1:3], st[1:3])
+        else:
+            raise InputError(f"uniaxial_stress_path: no lateral equilibrium at strain {e:.6g}")
+        material.advance()
+        s11.append(st[0])
+        lat.append(lateral.copy())
+    return np.array(s11), np.array(lat)
