@@ -453,7 +453,11 @@ def setup_case(args, h, comm):
 
 def run_case(args, h, regularization, spec, comm, threshold=0.8):
     mm, bcs, loaded, sign, weak = setup_case(args, h, comm)
-    vertices = owned_cell_vertices(mm)
+    # per Gauss point (MacroProblem's order: a cell's points consecutive): its cell's vertices
+    # and a 1/ppc share of the cell's volume (the degree-2 rule has four equal weights)
+    ppc = 1 if args.degree == 1 else 4
+    vertices = np.repeat(owned_cell_vertices(mm), ppc, axis=0)
+    weak = [ppc * i + q for i in weak for q in range(ppc)]
     factors = length_scale_factors(regularization, spec.box_length, cell_sizes(vertices))
     post_peak = regularization == "crack_band_post_peak"
     lib = RVELibrary(spec)
@@ -461,7 +465,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     WeakenedRVEMaterial.dump_path = args.dump_failure
 
     centroids = vertices.mean(axis=1)
-    vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / 6.0
+    vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / (6.0 * ppc)
     elastic = (near_load_strip(centroids, args.size, args.strip, args.elastic_near_load)
                if args.elastic_near_load > 0.0 else None)
 
@@ -490,7 +494,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     # the strips' reaction moments about their centres (y: about the beam's width axis), per increment
     centres = ({name: (xc, 0.5 * args.size[1], z) for name, (xc, z) in
                 StripBeam(*args.size, span=args.span, strip=args.strip).strips().items()} if beam else {})
-    p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded] + [n for n in centres if n != loaded])
+    p = MacroProblem(mm, factory, bcs, reaction_surfaces=[loaded] + [n for n in centres if n != loaded],
+                     degree=args.degree)
     strip_rows = []     # (u, F, Rz left, Rz right, My left, My right, My load)
     rows = [(0.0, 0.0)]
     left = [0.0]    # largest free residual an accepted increment left (N)
@@ -592,6 +597,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "shear_retention": args.shear_retention if args.rankine_crack == "fixed" else None,
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
             "band_split": args.band_split if post_peak else "", "aligned": bool(args.aligned),
+            "degree": args.degree, "points_per_cell": ppc,
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
             "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
@@ -804,6 +810,7 @@ def plot(results, path, title):
                       + (", bifurcation switch" if r.get("band_switch") == "bifurcation" else "")
                       + (", secant split" if r.get("band_split") == "secant" else "")
                       + (", aligned mesh" if r.get("aligned") else "")
+                      + (", P2" if r.get("degree") == 2 else "")
                       + ((f", fixed-crack continuum (β = {r.get('shear_retention') or 1.0:g})"
                           if r.get("rankine_crack") == "fixed" else
                           ", microplane continuum" if r.get("rankine_crack") == "microplane" else ", Rankine continuum")
@@ -853,9 +860,11 @@ def merge(args):
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
     for key in sorted({_variant(r) for r in results}):
-        mat, reg, switch, pre, crack, beta, split, aligned = key
+        mat, reg, switch, pre, crack, beta, split, aligned, degree = key
         pre = ", ".join(x for x in (pre, f"fixed crack, β = {beta:g}" if crack == "fixed" else "",
-                                    "secant split" if split == "secant" else "", "aligned" if aligned else "") if x)
+                                    "microplane" if crack == "microplane" else "",
+                                    "secant split" if split == "secant" else "", "aligned" if aligned else "",
+                                    "P2" if degree == 2 else "") if x)
         rs = [r for r in results if _variant(r) == key]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
@@ -875,10 +884,10 @@ def _concrete(r) -> str:
 
 def _variant(r) -> tuple:
     """(concrete, regularization, band switch, Rankine pre-peak, crack model, shear retention, band
-    split, aligned mesh) of a run record: the runs whose mesh spread is compared."""
+    split, aligned mesh, displacement degree) of a run record: the runs whose mesh spread is compared."""
     return (_concrete(r), r["regularization"], r.get("band_switch") or "", r.get("rankine_prepeak") or "",
             r.get("rankine_crack") or "", float(r.get("shear_retention") or 1.0), r.get("band_split") or "",
-            bool(r.get("aligned")))
+            bool(r.get("aligned")), int(r.get("degree") or 1))
 
 
 def work_until(curve, u_end):
@@ -932,6 +941,9 @@ def main(argv=None):
     ap.add_argument("--zone", type=float, default=60.0, help="notched: width of the mid-span zone meshed at h, mm")
     ap.add_argument("--outer-size", type=float, default=12.5,
                     help="notched: element size outside the zone, mm (if larger than h)")
+    ap.add_argument("--degree", type=int, choices=(1, 2), default=1,
+                    help="polynomial degree of the macro displacement: 1 (P1, one Gauss point per cell) or 2 (P2, "
+                         "four; a band cell can then open its crack linearly along the crack)")
     ap.add_argument("--aligned", action="store_true",
                     help="notched: mesh the ligament as a column of cells h wide whose sides are mesh faces (the "
                          "crack band runs along the mesh instead of zigzagging through it)")
@@ -1029,6 +1041,8 @@ def main(argv=None):
     if not args.ligament_history >= 0.0 or (args.ligament_history > 0.0 and args.case == "tension"):
         ap.error(f"--ligament-history = {args.ligament_history:g}: must be ≥ 0 mm, and > 0 only with --case "
                  f"notched or bending")
+    if args.degree == 2 and (args.peak_fields or args.ligament_history > 0.0 or args.replay):
+        ap.error("--degree 2: not with --peak-fields, --ligament-history or --replay (they record one point per cell)")
     for f in args.replay or ():
         if not f.is_file():
             ap.error(f"--replay: no file {f}")
@@ -1060,7 +1074,8 @@ def main(argv=None):
             if comm.rank == 0:
                 print(f"h = {h:g} mm ({r['cells']} cells, cell sizes {r['cell_size_range_mm'][0]:.1f}–"
                       f"{r['cell_size_range_mm'][1]:.1f} mm), {reg}: {r['active_rves']} active RVEs, "
-                      f"{r['switched_cells']} switched cells ({r['switched_elsewhere']} beyond 30 mm of mid-span; "
+                      f"{r['switched_cells']} switched {'cells' if r['points_per_cell'] == 1 else 'Gauss points'} "
+                      f"({r['switched_elsewhere']} beyond 30 mm of mid-span; "
                       f"within it crack area Σ V s/L = {r['band_crack_area_mm2']:.0f} mm², x extent of the centroids "
                       f"{r['band_x_extent_mm']:.1f} mm; {r['softened_unswitched']} softened without switching"
                       + (f", {r['switched_before_peak']} switched before the peak of their curve, "

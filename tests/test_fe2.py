@@ -561,6 +561,67 @@ def test_reaction_moments_of_a_uniform_stress_are_the_resultant_through_the_face
     p.destroy()
 
 
+def _bending_forces(prism, degree, E=30e3, nu=0.2, kappa=1e-5):
+    """Interpolate Saint-Venant's pure bending of the prism (σzz = E κ (x − 25), all else 0: exact
+    and quadratic) into a P``degree`` problem with isotropic elasticity; return the problem, the
+    (n, 3) nodal internal forces of the owned DOFs, their coordinates and the analytic strain at
+    the Gauss points."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx.fem.petsc import assemble_vector
+    from petsc4py import PETSc
+
+    def field(x):
+        X = x[0] - 25.0
+        return np.stack([-0.5 * kappa * (x[2] ** 2 + nu * (X ** 2 - (x[1] - 25.0) ** 2)),
+                         -nu * kappa * X * (x[1] - 25.0), kappa * X * x[2]])
+
+    p = MacroProblem(prism, lambda n, gi: IsotropicElastic(E, nu, n, gi), [Dirichlet("bottom", 2)], degree=degree)
+    p.u.interpolate(field)
+    assert p.update_material()[0]
+    b = assemble_vector(p.F_form)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    n_own = p.V.dofmap.index_map.size_local
+    f = b.getArray(readonly=True)[:3 * n_own].reshape(-1, 3).copy()
+    b.destroy()
+    x = p.V.tabulate_dof_coordinates()[:n_own]
+    import basix
+    qpts, _ = basix.make_quadrature(basix.CellType.tetrahedron, 1 if degree == 1 else 2)
+    xq = fem.Expression(ufl.SpatialCoordinate(prism.mesh), qpts).eval(p.owned_cells).reshape(-1, 3)
+    e = np.zeros((xq.shape[0], 6))
+    e[:, 2] = kappa * (xq[:, 0] - 25.0)
+    e[:, 0] = e[:, 1] = -nu * e[:, 2]
+    return p, f, x, e
+
+
+def test_p2_macro_problem_is_exact_for_pure_bending_where_p1_is_not(prism):
+    """P2 with four Gauss points per cell holds Saint-Venant's pure bending exactly: the strain at
+    every point, zero internal force off the end faces, and the end face's moment E κ I; P1 does
+    not (the contrast that makes the check mean something)."""
+    E, kappa, I = 30e3, 1e-5, 50.0 * 50.0 ** 3 / 12.0
+    p, f, x, e = _bending_forces(prism, 2, E=E, kappa=kappa)
+    assert p.points_per_cell == 4 and p.n_points == 4 * p.n_owned_cells
+    assert np.array_equal(p.global_index[:8] // 4, np.repeat(prism.global_cell_index()[:2], 4))
+    assert np.abs(p.strain() - e).max() <= 1e-12 * np.abs(e).max()
+    inner = (x[:, 2] > 1e-9) & (x[:, 2] < 100.0 - 1e-9)
+    top = np.abs(x[:, 2] - 100.0) < 1e-9
+    scale = np.abs(f).max()
+    assert np.abs(f[inner]).max() <= 1e-10 * scale
+    M = float(np.sum(f[top, 2] * (x[top, 0] - 25.0)))
+    assert M == pytest.approx(E * kappa * I, rel=1e-10)
+    # the DG0 output is the cell mean of the committed state
+    p.commit()
+    strain_dg0 = p.cell_functions()[1].x.array.reshape(-1, 9)[:p.n_owned_cells]
+    assert np.abs(strain_dg0[:, 8] - e[:, 2].reshape(-1, 4).mean(axis=1)).max() <= 1e-12 * np.abs(e).max()
+    p.destroy()
+    p1, f1, x1, _ = _bending_forces(prism, 1, E=E, kappa=kappa)
+    inner1 = (x1[:, 2] > 1e-9) & (x1[:, 2] < 100.0 - 1e-9)
+    assert np.abs(f1[inner1]).max() > 1e-3 * np.abs(f1).max()
+    p1.destroy()
+    with pytest.raises(InputError, match="degree = 3 must be 1"):
+        MacroProblem(prism, lambda n, gi: IsotropicElastic(E, 0.2, n, gi), [Dirichlet("bottom", 2)], degree=3)
+
+
 def test_convergence_orders_helper():
     r = [1.0, 1e-2, 1e-4, 1e-8]
     assert np.allclose(convergence_orders(r), [1.0, 2.0])

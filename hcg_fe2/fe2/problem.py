@@ -1,11 +1,13 @@
 # SPDX-License-Identifier: MIT
-"""The DOLFINx macro problem of FE²: P1 displacement, quadrature stress/tangent, MUMPS solves.
+"""The DOLFINx macro problem of FE²: P1 (or P2) displacement, quadrature stress/tangent, MUMPS solves.
 
 Owns the macro-scale discretisation of docs/fe2.md, 'Macro problem', on DOLFINx 0.5.2:
 
 * P1 vector displacement ``u`` (mm) on linear tetrahedra, quadrature degree 1, i.e. one Gauss
-  point (one material point / RVE) per cell; quadrature functions ``σ_q`` (6, Mandel) and
-  ``C_q`` (36, row-major) filled by the Gauss-point material (``hcg_fe2.fe2.material``);
+  point (one material point / RVE) per cell; or, with ``degree = 2``, P2 displacement and
+  quadrature degree 2, four Gauss points per cell (the points of a cell are consecutive);
+  quadrature functions ``σ_q`` (6, Mandel) and ``C_q`` (36, row-major) filled by the
+  Gauss-point material (``hcg_fe2.fe2.material``);
 * residual ``R = ∫ σ_q · ε_M(v) dx_q`` and tangent ``J = ∫ (C_q ε_M(du)) · ε_M(v) dx_q`` with
   quadrature metadata matching the elements;
 * strains evaluated with ``fem.Expression`` on **owned cells only**, after
@@ -18,7 +20,7 @@ Owns the macro-scale discretisation of docs/fe2.md, 'Macro problem', on DOLFINx 
   the supports on the specimen), and mean displacements of the surfaces;
 * a PETSc KSP under the options prefix ``hcg_fe2_macro_`` (default ``preonly`` + LU with
   MUMPS; any ``-hcg_fe2_macro_*`` PETSc option overrides it);
-* cell averages (DG0) of stress, strain and the material's scalar fields for output
+* cell averages (DG0; the mean over a cell's points) of stress, strain and the material's scalar fields for output
   (Quadrature functions are never written: the 0.5.2 XDMF writer crashes on them).
 
 The Newton loop with cut-backs is in ``hcg_fe2.fe2.newton``.
@@ -98,13 +100,21 @@ class MacroProblem:
         reaction_surfaces: surfaces whose reactions and mean displacements are reported
             (default: every surface with a Dirichlet condition, in order of appearance).
         ksp_options: extra PETSc options (without the prefix), e.g. ``{"ksp_type": "gmres"}``.
+        degree: polynomial degree of u, 1 (one Gauss point per cell, the default) or 2 (four).
+            The material factory gets ``n_points = points_per_cell × owned cells`` and the
+            partition-independent point ids ``points_per_cell × cell id + q``.
 
     Attributes:
-        mesh, V, u (P1), sig_q, C_q, n_points (owned Gauss points), global_index, material,
-        timers {"strain", "material", "assemble", "solve"} (s, this rank).
+        mesh, V, u, sig_q, C_q, points_per_cell, n_points (owned Gauss points), global_index,
+        material, timers {"strain", "material", "assemble", "solve"} (s, this rank).
     """
 
-    def __init__(self, macro_mesh, material_factory, dirichlet, reaction_surfaces=None, ksp_options=None):
+    def __init__(self, macro_mesh, material_factory, dirichlet, reaction_surfaces=None, ksp_options=None,
+                 degree: int = 1):
+        if degree not in (1, 2):
+            raise InputError(f"MacroProblem: degree = {degree!r} must be 1 (P1, one Gauss point per cell) "
+                             f"or 2 (P2, four)")
+        self.degree = int(degree)
         self.macro_mesh = macro_mesh
         self.mesh, self.comm = macro_mesh.mesh, macro_mesh.mesh.comm
         self._build_spaces()
@@ -116,7 +126,7 @@ class MacroProblem:
 
     # ------------------------------------------------------------------ set-up
     def _build_spaces(self) -> None:
-        """P1 displacement, quadrature spaces of σ_q and C_q, residual/Jacobian forms, strain expression."""
+        """P1/P2 displacement, quadrature spaces of σ_q and C_q, residual/Jacobian forms, strain expression."""
         import basix
         import ufl
 
@@ -127,23 +137,28 @@ class MacroProblem:
         cmap = msh.topology.index_map(tdim)
         self.n_owned_cells = cmap.size_local
         self.owned_cells = np.arange(self.n_owned_cells, dtype=np.int32)
-        self.V = fem.VectorFunctionSpace(msh, ("CG", 1))
+        self.V = fem.VectorFunctionSpace(msh, ("CG", self.degree))
         cell = msh.ufl_cell()
-        qe_sig = ufl.VectorElement("Quadrature", cell, degree=1, dim=6, quad_scheme="default")
-        qe_tan = ufl.TensorElement("Quadrature", cell, degree=1, shape=(6, 6), quad_scheme="default")
+        qdeg = 1 if self.degree == 1 else 2           # exact for the stiffness of P1 / the mass of P1 strains
+        qe_sig = ufl.VectorElement("Quadrature", cell, degree=qdeg, dim=6, quad_scheme="default")
+        qe_tan = ufl.TensorElement("Quadrature", cell, degree=qdeg, shape=(6, 6), quad_scheme="default")
         self.Q_sig, self.Q_tan = fem.FunctionSpace(msh, qe_sig), fem.FunctionSpace(msh, qe_tan)
-        qpts, _ = basix.make_quadrature(basix.CellType.tetrahedron, 1)
-        if qpts.shape[0] != 1:
-            raise RuntimeError("expected one quadrature point per tetrahedron for degree 1")
-        self.n_points = self.n_owned_cells
-        if self.Q_sig.dofmap.index_map.size_local != self.n_points or self.Q_sig.dofmap.index_map_bs != 6:
-            raise RuntimeError("unexpected quadrature-space layout (owned cells first, bs 6)")
-        self.global_index = self.macro_mesh.global_cell_index()
+        qpts, _ = basix.make_quadrature(basix.CellType.tetrahedron, qdeg)
+        self.points_per_cell = qpts.shape[0]
+        if self.points_per_cell != (1 if self.degree == 1 else 4):
+            raise RuntimeError(f"unexpected quadrature rule of degree {qdeg}: {self.points_per_cell} points")
+        self.n_points = self.n_owned_cells * self.points_per_cell
+        layout = self.Q_sig.dofmap.list.array[:self.n_points]
+        if (self.Q_sig.dofmap.index_map.size_local != self.n_points or self.Q_sig.dofmap.index_map_bs != 6
+                or not np.array_equal(layout, np.arange(self.n_points))):
+            raise RuntimeError("unexpected quadrature-space layout (owned cells first, their points consecutive, bs 6)")
+        ppc = self.points_per_cell
+        self.global_index = (ppc * self.macro_mesh.global_cell_index()[:, None] + np.arange(ppc)).ravel()
         self.u = fem.Function(self.V, name="displacement_mm")
         self.sig_q = fem.Function(self.Q_sig, name="stress_q")
         self.C_q = fem.Function(self.Q_tan, name="tangent_q")
         v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
-        dxq = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 1, "quadrature_scheme": "default"})
+        dxq = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": qdeg, "quadrature_scheme": "default"})
         self.F_form = fem.form(ufl.inner(self.sig_q, eps_mandel(v)) * dxq)
         self.J_form = fem.form(ufl.inner(ufl.dot(self.C_q, eps_mandel(du)), eps_mandel(v)) * dxq)
         self.eps_expr = fem.Expression(eps_mandel(self.u), qpts)
@@ -407,20 +422,28 @@ class MacroProblem:
         return out
 
     def gather_by_global_cell(self, values) -> np.ndarray | None:
-        """Gather per-owned-point values (n, ...) into global cell order on rank 0 (else None)."""
+        """Gather per-owned-point values (n, ...) into global point order on rank 0 (else None):
+        the order of the global cell ids, a cell's points consecutive."""
         parts = self.comm.gather((self.global_index, np.asarray(values)), root=0)
         if self.comm.rank != 0:
             return None
         gi = np.concatenate([p[0] for p in parts])
         vals = np.concatenate([p[1] for p in parts])
-        out = np.zeros((self.macro_mesh.n_cells,) + vals.shape[1:], vals.dtype)
+        out = np.zeros((self.macro_mesh.n_cells * self.points_per_cell,) + vals.shape[1:], vals.dtype)
         out[gi] = vals
         return out
 
     # ------------------------------------------------------------------ output fields
     def cell_functions(self) -> list:
-        """DG0 functions of the committed state: stress and strain tensors, material scalars."""
+        """DG0 functions of the committed state: stress and strain tensors, material scalars (the
+        mean over each cell's Gauss points)."""
         from dolfinx import fem
+
+        ppc = self.points_per_cell
+
+        def per_cell(v):
+            v = np.asarray(v, float)
+            return v if ppc == 1 else v.reshape((-1, ppc) + v.shape[1:]).mean(axis=1)
 
         if self._dg0 is None:
             self._dg0 = (fem.TensorFunctionSpace(self.mesh, ("DG", 0)), fem.FunctionSpace(self.mesh, ("DG", 0)))
@@ -431,14 +454,14 @@ class MacroProblem:
         for name, mandel in (("stress_MPa", st["Stress"]), ("strain", st["Strain"])):
             f = fem.Function(Vt, name=name)
             dofs = Vt.dofmap.list.array[cells]
-            rows = mandel_to_tensor_rows(mandel)
+            rows = mandel_to_tensor_rows(per_cell(mandel))
             for c in range(9):
                 f.x.array[9 * dofs + c] = rows[:, c]
             f.x.scatter_forward()
             out.append(f)
         for name, vals in self.material.cell_fields().items():
             f = fem.Function(Vs, name=name)
-            f.x.array[Vs.dofmap.list.array[cells]] = np.asarray(vals, float)
+            f.x.array[Vs.dofmap.list.array[cells]] = per_cell(vals)
             f.x.scatter_forward()
             out.append(f)
         return out
