@@ -466,6 +466,8 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
 
     centroids = vertices.mean(axis=1)
     vol = np.abs(np.linalg.det(vertices[:, 1:] - vertices[:, :1])) / (6.0 * ppc)
+    # --point-width F: the band sees each cell shrunk by F about its centroid (widths × F)
+    band_vertices = centroids[:, None, :] + args.point_width * (vertices - centroids[:, None, :])
     elastic = (near_load_strip(centroids, args.size, args.strip, args.elastic_near_load)
                if args.elastic_near_load > 0.0 else None)
 
@@ -474,7 +476,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             m = continuum_material(args.rankine_crack, args.rankine, n, gi, elastic, args.shear_retention)
             if not post_peak:
                 return m
-            return KappaSwitchBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
+            return KappaSwitchBand(m, tolerance=args.band_tolerance, cell_vertices=band_vertices,
                                    box_length=spec.box_length, switch=args.band_switch, split=args.band_split,
                                    kappa_switch=np.inf if args.switch_at_kappa is None else
                                    args.switch_at_kappa * args.kappa_peak)
@@ -484,7 +486,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
         if not post_peak:
             return m
         if args.band_width == "projected":
-            return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=vertices,
+            return PostPeakCrackBand(m, tolerance=args.band_tolerance, cell_vertices=band_vertices,
                                      box_length=spec.box_length, switch=args.band_switch, split=args.band_split)
         return PostPeakCrackBand(m, factors, tolerance=args.band_tolerance, switch=args.band_switch,
                                  split=args.band_split)
@@ -597,7 +599,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             "shear_retention": args.shear_retention if args.rankine_crack == "fixed" else None,
             "band_width": args.band_width if post_peak else "", "band_switch": args.band_switch if post_peak else "",
             "band_split": args.band_split if post_peak else "", "aligned": bool(args.aligned),
-            "degree": args.degree, "points_per_cell": ppc,
+            "degree": args.degree, "points_per_cell": ppc, "point_width": args.point_width,
             "band_factor_range": s_range if switched else [], "cells": mm.n_cells, "cell_size_range_mm": [hmin, hmax],
             "active_rves": active, "switched_cells": switched, "increments": len(s.records), "load_factor": s.load_factor, "stopped": stop,
             "scheme": args.scheme, "max_residual_left_N": left[0], "band_crack_area_mm2": crack_area,
@@ -811,6 +813,7 @@ def plot(results, path, title):
                       + (", secant split" if r.get("band_split") == "secant" else "")
                       + (", aligned mesh" if r.get("aligned") else "")
                       + (", P2" if r.get("degree") == 2 else "")
+                      + (f", point width {r['point_width']:.3g} h" if (r.get("point_width") or 1.0) != 1.0 else "")
                       + ((f", fixed-crack continuum (β = {r.get('shear_retention') or 1.0:g})"
                           if r.get("rankine_crack") == "fixed" else
                           ", microplane continuum" if r.get("rankine_crack") == "microplane" else ", Rankine continuum")
@@ -860,11 +863,12 @@ def merge(args):
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
     for key in sorted({_variant(r) for r in results}):
-        mat, reg, switch, pre, crack, beta, split, aligned, degree = key
+        mat, reg, switch, pre, crack, beta, split, aligned, degree, width = key
         pre = ", ".join(x for x in (pre, f"fixed crack, β = {beta:g}" if crack == "fixed" else "",
                                     "microplane" if crack == "microplane" else "",
                                     "secant split" if split == "secant" else "", "aligned" if aligned else "",
-                                    "P2" if degree == 2 else "") if x)
+                                    "P2" if degree == 2 else "",
+                                    f"point width {width:.3g} h" if width != 1.0 else "") if x)
         rs = [r for r in results if _variant(r) == key]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
@@ -884,10 +888,11 @@ def _concrete(r) -> str:
 
 def _variant(r) -> tuple:
     """(concrete, regularization, band switch, Rankine pre-peak, crack model, shear retention, band
-    split, aligned mesh, displacement degree) of a run record: the runs whose mesh spread is compared."""
+    split, aligned mesh, displacement degree, point width) of a run record: the runs whose mesh
+    spread is compared."""
     return (_concrete(r), r["regularization"], r.get("band_switch") or "", r.get("rankine_prepeak") or "",
             r.get("rankine_crack") or "", float(r.get("shear_retention") or 1.0), r.get("band_split") or "",
-            bool(r.get("aligned")), int(r.get("degree") or 1))
+            bool(r.get("aligned")), int(r.get("degree") or 1), float(r.get("point_width") or 1.0))
 
 
 def work_until(curve, u_end):
@@ -944,6 +949,10 @@ def main(argv=None):
     ap.add_argument("--degree", type=int, choices=(1, 2), default=1,
                     help="polynomial degree of the macro displacement: 1 (P1, one Gauss point per cell) or 2 (P2, "
                          "four; a band cell can then open its crack linearly along the crack)")
+    ap.add_argument("--point-width", type=float, default=1.0, metavar="F",
+                    help="--band-width projected: a point's band width is F × its cell's width along the crack "
+                         "normal (default 1; with --degree 2, 4^(-1/3) = 0.63 is the width of one Gauss point's "
+                         "share of the cell)")
     ap.add_argument("--aligned", action="store_true",
                     help="notched: mesh the ligament as a column of cells h wide whose sides are mesh faces (the "
                          "crack band runs along the mesh instead of zigzagging through it)")
@@ -1041,6 +1050,9 @@ def main(argv=None):
     if not args.ligament_history >= 0.0 or (args.ligament_history > 0.0 and args.case == "tension"):
         ap.error(f"--ligament-history = {args.ligament_history:g}: must be ≥ 0 mm, and > 0 only with --case "
                  f"notched or bending")
+    if not (0.0 < args.point_width <= 1.0) or (args.point_width != 1.0 and args.band_width != "projected"):
+        ap.error(f"--point-width = {args.point_width:g}: must lie in (0, 1], and differ from 1 only with "
+                 f"--band-width projected")
     if args.degree == 2 and (args.peak_fields or args.ligament_history > 0.0 or args.replay):
         ap.error("--degree 2: not with --peak-fields, --ligament-history or --replay (they record one point per cell)")
     for f in args.replay or ():
