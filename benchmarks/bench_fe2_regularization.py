@@ -152,6 +152,19 @@ and FE² with the bifurcation switch, forward Euler to u = 0.15 mm, one process 
         --newton-retry --no-keep-factorization --element-sizes H --regularizations crack_band_post_peak \
         --band-width projected --band-switch bifurcation --out results/bif_notched_pp_hH
 
+``--rankine-crack microplane`` is the continuum as damage on 21 directions
+(:class:`~hcg_fe2.fe2.analytic_materials.MicroplaneDamage`: it cracks in every direction the
+strain opens and keeps part of its stiffness, as the RVE does); ``--degree 2`` solves the macro
+problem with P2 displacements and four Gauss points per cell (any concrete; not with
+``--peak-fields``, ``--ligament-history``, ``--replay``), and ``--point-width F`` gives each
+point the band width F × its cell's (docs/fe2.md, "A crack in every direction" and "The crack
+band in P2 cells")::
+
+    .venv/bin/python benchmarks/bench_fe2_regularization.py --case notched --concrete rankine_damage \
+        --rankine-crack microplane --rankine-prepeak rve --band-tolerance 1e-8 --regularizations crack_band_post_peak \
+        --band-width projected --band-switch bifurcation --scheme newton --steps 240 --delta 0.3 \
+        --band-split elastic [--degree 2 [--point-width F]] --element-sizes H --out results/mp_hH
+
 Macro Newton: ``--rtol`` (default 1e-4 of |F_int|) and ``--line-search`` (default 3 halvings),
 because past the peak the piecewise-smooth RVE response makes full Newton corrections cycle
 (docs/fe2.md, "Newton with cut-backs").

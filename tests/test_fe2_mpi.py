@@ -31,10 +31,10 @@ def _bcs(top):
     return [Dirichlet("bottom", c) for c in range(3)] + [Dirichlet("top", c, 0.0, float(top[c])) for c in range(3)]
 
 
-def _history(comm, size, h, factory, top, path, nominal):
-    """Reactions after every increment, per-cell counters and committed per-cell arrays (rank 0)."""
+def _history(comm, size, h, factory, top, path, nominal, degree=1):
+    """Reactions after every increment, per-point counters and committed per-point arrays (rank 0)."""
     mm = _mesh(comm, size, h)
-    p = MacroProblem(mm, factory, _bcs(top))
+    p = MacroProblem(mm, factory, _bcs(top), degree=degree)
     rows, moments = [], []
     centres = {"top": (0.5 * size[0], 0.5 * size[1], size[2]), "bottom": (0.5 * size[0], 0.5 * size[1], 0.0)}
 
@@ -109,6 +109,20 @@ def test_one_and_two_ranks_same_reactions_and_one_evaluation_per_point():
     assert WORLD.allreduce(world["n_points"]) == n_cells
     _on_rank0(lambda: _compare(world, _history(MPI.COMM_SELF, *args)[0], n_cells,
                                f"damage model on {n_cells} cells, {WORLD.size} vs 1 rank(s)"))
+
+
+@pytest.mark.mpi
+def test_p2_one_and_two_ranks_same_reactions_and_one_evaluation_per_point():
+    """P2 displacements, four Gauss points per cell with ids 4·cell + q: the same history on 1 and 2 ranks."""
+    def factory(n, gi):
+        return DamageHardening(30e3, 0.2, 1e-4, 0.6, n, gi)
+
+    args = ((50.0, 50.0, 100.0), 25.0, factory, (0.01, -0.005, 0.03), [1.0], 0.5, 2)
+    world, n_cells = _history(WORLD, *args)
+    assert WORLD.allreduce(world["n_points"]) == 4 * n_cells
+    assert WORLD.allreduce(world["local_evaluations"]) == 4 * n_cells * world["calls"]
+    _on_rank0(lambda: _compare(world, _history(MPI.COMM_SELF, *args)[0], n_cells,
+                               f"P2 damage model on {n_cells} cells, {WORLD.size} vs 1 rank(s)"))
 
 
 @pytest.mark.mpi
