@@ -472,8 +472,7 @@ class MicroplaneDamage(RankineDamage):
     Loaded in one direction, the planes facing it crack; the others keep their stiffness. So the
     point keeps much of its stiffness along the crack plane and some across it in shear, as a
     cracked RVE does, but unlike :class:`FixedSmearedCrack` it goes on cracking in whatever
-    direction the strain opens next (docs/fe2.md, "What the RVE's crack keeps and the
-    continuum's does not").
+    direction the strain opens next (docs/fe2.md, "A crack in every direction").
 
     Tangent on loading: ``3 Σ_k w_k [(1 − d_k) C_k − d_k' (C_k ε) ⊗ N_k]`` (d_k' = dd/dκ on the
     planes whose κ grows), non-symmetric.

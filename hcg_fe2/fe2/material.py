@@ -21,8 +21,9 @@ Protocol (the call is a *trial*: a pure function of the strain and of the commit
 * ``advance()`` commits the last trial (called once the macro step has converged);
 * ``revert()`` discards it (cut-back); the committed state is untouched by ``update``.
 
-A material holds the points of its rank only (owned cells, one Gauss point per cell) and knows
-their global cell indices (``global_index``), from which per-point random seeds are derived
+A material holds the points of its rank only (owned cells, one Gauss point per cell, or four
+with P2 displacements) and knows their global point indices (``global_index``: the cell's for one
+point per cell), from which per-point random seeds are derived
 (``hcg_fe2.rve.spec.point_seed``), so that results do not depend on the number of ranks. Every material
 counts its evaluations per point (``evaluations``, and ``inner_evaluations`` of the RVEs behind
 an :class:`AdaptiveMaterial`).

@@ -139,7 +139,7 @@ class MacroProblem:
         self.owned_cells = np.arange(self.n_owned_cells, dtype=np.int32)
         self.V = fem.VectorFunctionSpace(msh, ("CG", self.degree))
         cell = msh.ufl_cell()
-        qdeg = 1 if self.degree == 1 else 2           # exact for the stiffness of P1 / the mass of P1 strains
+        qdeg = 1 if self.degree == 1 else 2     # exact for σ·ε(v) with a stress of the strain's degree
         qe_sig = ufl.VectorElement("Quadrature", cell, degree=qdeg, dim=6, quad_scheme="default")
         qe_tan = ufl.TensorElement("Quadrature", cell, degree=qdeg, shape=(6, 6), quad_scheme="default")
         self.Q_sig, self.Q_tan = fem.FunctionSpace(msh, qe_sig), fem.FunctionSpace(msh, qe_tan)
