@@ -183,7 +183,7 @@ from mpi4py import MPI
 
 from hcg_fe2.fe2.mesh import build_macro_mesh
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions
-from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
+from hcg_fe2.fe2.problem import POINTS_PER_CELL, Dirichlet, MacroProblem
 from hcg_fe2.fe2.regularization import (BAND_SPLIT, BAND_SPLITS, BAND_SWITCH, BAND_SWITCHES, BAND_WIDTHS, REGULARIZATIONS,
                                         PostPeakCrackBand, cell_sizes, length_scale_factors)
 from hcg_fe2.fe2.reinforcement import owned_cell_vertices
@@ -468,7 +468,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
     mm, bcs, loaded, sign, weak = setup_case(args, h, comm)
     # per Gauss point (MacroProblem's order: a cell's points consecutive): its cell's vertices
     # and a 1/ppc share of the cell's volume (the degree-2 rule has four equal weights)
-    ppc = 1 if args.degree == 1 else 4
+    ppc = POINTS_PER_CELL[args.degree]
     vertices = np.repeat(owned_cell_vertices(mm), ppc, axis=0)
     weak = [ppc * i + q for i in weak for q in range(ppc)]
     factors = length_scale_factors(regularization, spec.box_length, cell_sizes(vertices))

@@ -16,8 +16,9 @@ state, three probes are evaluated without committing them:
 
 and the same for the three local continua with the RVE's uniaxial-stress tension curve along x
 (``RankineDamage``: isotropic damage; ``FixedSmearedCrack``: a fixed crack with full shear
-retention; ``MicroplaneDamage``: damage on 21 directions, matched to the curve's peak). Prints σ_xx and its peak, the committed tangent's D_xx, D_zz, D_xzxz over the elastic
-C, and the secant ratios of the probes. The crack band of docs/fe2.md ("Objective softening")
+retention; ``MicroplaneDamage``: damage on 21 directions, matched to the curve's peak). Prints
+σ_xx and its peak, the committed tangent's D_xx, D_zz, D_xzxz over the elastic C, and the
+secant ratios of the probes. The crack band of docs/fe2.md ("Objective softening")
 lets a band cell open its crack by its own strain; what the cell's material keeps along and across
 that crack decides how much stress a P1 band cell transfers through strain components that are
 not the opening (stress locking; docs/fe2.md, "What the RVE's crack keeps and the continuum's

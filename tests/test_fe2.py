@@ -566,6 +566,7 @@ def _bending_forces(prism, degree, E=30e3, nu=0.2, kappa=1e-5):
     and quadratic) into a P``degree`` problem with isotropic elasticity; return the problem, the
     (n, 3) nodal internal forces of the owned DOFs, their coordinates and the analytic strain at
     the Gauss points."""
+    import basix
     import ufl
     from dolfinx import fem
     from dolfinx.fem.petsc import assemble_vector
@@ -585,7 +586,6 @@ def _bending_forces(prism, degree, E=30e3, nu=0.2, kappa=1e-5):
     f = b.getArray(readonly=True)[:3 * n_own].reshape(-1, 3).copy()
     b.destroy()
     x = p.V.tabulate_dof_coordinates()[:n_own]
-    import basix
     qpts, _ = basix.make_quadrature(basix.CellType.tetrahedron, 1 if degree == 1 else 2)
     xq = fem.Expression(ufl.SpatialCoordinate(prism.mesh), qpts).eval(p.owned_cells).reshape(-1, 3)
     e = np.zeros((xq.shape[0], 6))

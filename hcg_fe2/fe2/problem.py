@@ -43,9 +43,12 @@ from hcg_fe2.ldpm.mandel import SQRT2, mandel_to_tensor_rows
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Dirichlet", "AffineDisplacement", "MacroProblem", "KSP_PREFIX", "COMPONENTS"]
+__all__ = ["Dirichlet", "AffineDisplacement", "MacroProblem", "KSP_PREFIX", "COMPONENTS", "POINTS_PER_CELL"]
 
 KSP_PREFIX = "hcg_fe2_macro_"
+#: Gauss points per tetrahedron of the macro problem for each displacement degree
+#: (quadrature degree 1 for P1, 2 for P2: basix's default rules)
+POINTS_PER_CELL = {1: 1, 2: 4}
 COMPONENTS = {"ux": 0, "uy": 1, "uz": 2}
 
 
@@ -111,7 +114,7 @@ class MacroProblem:
 
     def __init__(self, macro_mesh, material_factory, dirichlet, reaction_surfaces=None, ksp_options=None,
                  degree: int = 1):
-        if degree not in (1, 2):
+        if degree not in POINTS_PER_CELL:
             raise InputError(f"MacroProblem: degree = {degree!r} must be 1 (P1, one Gauss point per cell) "
                              f"or 2 (P2, four)")
         self.degree = int(degree)
@@ -145,7 +148,7 @@ class MacroProblem:
         self.Q_sig, self.Q_tan = fem.FunctionSpace(msh, qe_sig), fem.FunctionSpace(msh, qe_tan)
         qpts, _ = basix.make_quadrature(basix.CellType.tetrahedron, qdeg)
         self.points_per_cell = qpts.shape[0]
-        if self.points_per_cell != (1 if self.degree == 1 else 4):
+        if self.points_per_cell != POINTS_PER_CELL[self.degree]:
             raise RuntimeError(f"unexpected quadrature rule of degree {qdeg}: {self.points_per_cell} points")
         self.n_points = self.n_owned_cells * self.points_per_cell
         layout = self.Q_sig.dofmap.list.array[:self.n_points]
