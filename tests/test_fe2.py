@@ -440,6 +440,41 @@ def test_forward_euler_cuts_back_corrections_that_run_away(prism):
             assert d < 1e-12, d
 
 
+def test_forward_euler_material_backtracks_halve_the_first_correction(prism):
+    """``scheme = "forward_euler"`` with ``material_backtracks``: a Gauss-point failure forced at
+    the iterate after the first correction halves it; the halved iterate reaches only half of
+    the prescribed jump, the second correction (BC rows u − g) takes the rest, and on a linear
+    material the increment ends on the exact solution (1e-10) without a cut-back. Without
+    backtracks the increment is cut back; with one correction the halved iterate leaves the
+    prescribed values unreached and the increment is cut back as well."""
+    def make(n, gi):
+        return IsotropicElastic(30e3, 0.2, n, gi)
+
+    bcs = clamped((0.01, 0.0, 0.06))
+    ref = MacroProblem(prism, make, bcs)
+    IncrementalSolver(ref, NewtonOptions(rtol=1e-12, atol=1e-10)).advance_to(1.0)
+    for corrections, backtracks, expect_cutbacks in ((2, 2, 0), (2, 0, 1), (1, 2, 1)):
+        a = MacroProblem(prism, make, bcs)
+        calls = {"n": 0}
+        orig = a.update_material
+
+        def failing_update(orig=orig, calls=calls):
+            calls["n"] += 1
+            ok, nf = orig()
+            return (False, 1) if calls["n"] == 2 else (ok, nf)   # the iterate after the 1st correction
+
+        a.update_material = failing_update
+        s = IncrementalSolver(a, NewtonOptions(scheme="forward_euler", corrections=corrections, rtol=1e-12,
+                                               atol=1e-10, material_backtracks=backtracks),
+                              StepOptions(grow_factor=1.0))
+        s.advance_to(1.0)
+        d = np.abs(a.u.x.array - ref.u.x.array).max() / np.abs(ref.u.x.array).max()
+        print(f"corrections {corrections}, material_backtracks {backtracks}: {s.total_cutbacks} cut-back(s), "
+              f"|u − u_exact| = {d:.1e} |u|")
+        assert s.total_cutbacks == expect_cutbacks, (corrections, backtracks, s.total_cutbacks)
+        assert d < 1e-10, (corrections, backtracks, d)
+
+
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
     """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
     state is untouched, and the retried (halved) increments give bitwise the direct result."""

@@ -67,7 +67,10 @@ class NewtonOptions:
         material_backtracks: when the material fails at the iterate after a correction
             (a Gauss point cannot reach its trial strain), halve that correction and evaluate
             again, at most this many times, before the attempt fails (and the increment is
-            cut back). 0 (default): fail at once.
+            cut back). 0 (default): fail at once. With ``"forward_euler"`` a halved first
+            correction leaves part of the prescribed-DOF jump to the next correction (BC rows
+            are u − g), so it needs ``corrections`` ≥ 2; a last correction that leaves the
+            prescribed values unreached fails the attempt.
         line_search: when the free residual after a correction exceeds the one before it
             (from the second correction on), halve that correction and evaluate again, at most
             this many times; the first halving with a smaller residual is kept, else the best
@@ -84,8 +87,7 @@ class NewtonOptions:
             started from (else "diverged": the increment is cut back), and the
             residual left is recorded and carried into the next increment (docs/fe2.md,
             "Forward Euler with equilibrium correction").
-            max_iterations, line_search and material_backtracks are not used (a material
-            failure cuts the increment back).
+            max_iterations and line_search are not used.
         corrections: corrections per increment of the ``"forward_euler"`` scheme (≥ 1).
     """
 
@@ -172,7 +174,7 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
     for k in range(n_iter + 1):
         ok, failed = problem.update_material()
         halvings = 0
-        while not ok and du is not None and not euler and halvings < options.material_backtracks:
+        while not ok and du is not None and halvings < options.material_backtracks:
             halvings += 1          # u_k = u_{k-1} − du/2^h: take back half of what is left
             problem.backtrack(0.5 ** halvings)
             du *= 0.5
