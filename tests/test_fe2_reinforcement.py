@@ -301,7 +301,7 @@ def test_state_advance_revert_and_checkpoint_bitwise():
     end = m.state()
     for other in (m2, m3):
         assert all(np.array_equal(end[k], v) for k, v in other.state().items())
-    with pytest.raises(InputError, match="steel layers"):
+    with pytest.raises(InputError, match="steel entries"):
         bad = [dict(it, state=dict(it["state"], steel_stress=np.zeros(3))) for it in items]
         make().restore_points(bad)
     with pytest.raises(InputError, match="volume fraction"):
@@ -367,8 +367,6 @@ def test_config_run_history_fields_and_restart(tmp_path):
     h2 = read_history(tmp_path / "part" / "history.csv")
     for k in ("top.Fz_N", "steel.max_stress_MPa", "steel.max_plastic_strain"):
         assert np.array_equal(h[k], h2[k]), k
-    with pytest.raises(InputError, match="mesh.degree = 2 cannot be used with a \\[reinforcement\\] table"):
-        resolve_config(config={**cfg, "mesh": {**cfg["mesh"], "degree": 2}})
     with pytest.raises(InputError, match="no bar"):
         resolve_config(config=dict(cfg, reinforcement={"steel": {}}))
     with pytest.raises(InputError, match="reinforcement.concrete_fraction"):

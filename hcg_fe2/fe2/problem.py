@@ -23,6 +23,11 @@ Owns the macro-scale discretisation of docs/fe2.md, 'Macro problem', on DOLFINx 
 * cell averages (DG0; the mean over a cell's points) of stress, strain and the material's scalar fields for output
   (Quadrature functions are never written: the 0.5.2 XDMF writer crashes on them).
 
+* couplings between the Gauss points of a cell that a material reports
+  (``material.cell_coupling()``, the embedded steel of ``hcg_fe2.fe2.embedded_steel``):
+  assembled by hand on the free DOFs, with their lifting, from the cells' strain operators
+  (:meth:`MacroProblem.strain_operators`).
+
 The Newton loop with cut-backs is in ``hcg_fe2.fe2.newton``.
 """
 from __future__ import annotations
@@ -187,6 +192,9 @@ class MacroProblem:
         self.eps_expr = fem.Expression(eps_mandel(self.u), qpts)
         self._bs = self.V.dofmap.index_map_bs
         self.n_owned_dofs = self.V.dofmap.index_map.size_local * self._bs
+        self.n_cells_local = cmap.size_local + cmap.num_ghosts
+        self._bc_mask_cache = None
+        self._strain_operator_cache = None
 
     def _build_dirichlet(self, dirichlet) -> None:
         """Boundary conditions: a constant per component condition, a function per affine one."""
@@ -353,6 +361,9 @@ class MacroProblem:
         t0 = time.perf_counter()
         self.A.zeroEntries()
         fpetsc.assemble_matrix(self.A, self.J_form, bcs=self.bcs)
+        coupling = self._point_couplings()
+        if coupling is not None:
+            self._add_point_couplings(*coupling)
         self.A.assemble()
         with self.b.localForm() as bl:
             bl.set(0.0)
@@ -361,6 +372,8 @@ class MacroProblem:
             il.array[:] = bl.array
         self.b_int.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         fpetsc.apply_lifting(self.b, [self.J_form], bcs=[self.bcs], x0=[self.u.vector], scale=-1.0)
+        if coupling is not None:
+            self._lift_point_couplings(*coupling)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         fpetsc.set_bc(self.b, self.bcs, self.u.vector, -1.0)
         total = self.b.norm()
@@ -370,6 +383,86 @@ class MacroProblem:
         r_free.destroy()
         self.timers["assemble"] += time.perf_counter() - t0
         return {"free": float(free), "bc": float(math.sqrt(max(total ** 2 - free ** 2, 0.0)))}
+
+    # couplings between the Gauss points of a cell (embedded steel: hcg_fe2.fe2.embedded_steel)
+    def _point_couplings(self):
+        """``(cells, dofs (u, n_e), K (u, n_e, n_e))`` of the material's couplings between the points
+        of a cell (``material.cell_coupling()``, blocks q ≠ r), or None."""
+        get = getattr(self.material, "cell_coupling", None)
+        blocks = get() if get is not None else None
+        if blocks is None:
+            return None
+        cells, M = blocks
+        M = np.array(M, float, copy=True)
+        q = np.arange(M.shape[1])
+        M[:, q, q] = 0.0                     # the diagonal blocks are in the points' tangents
+        B = self.strain_operators(cells)     # (u, q, 6, n_e)
+        K = np.einsum("uqia,uqrij,urjb->uab", B, M, B)
+        nodes = self.V.dofmap.list.array.reshape(self.n_cells_local, -1)[cells]
+        dofs = (self._bs * nodes[:, :, None] + np.arange(self._bs)).reshape(len(cells), -1)
+        return cells, dofs, K
+
+    def _add_point_couplings(self, cells, dofs, K) -> None:
+        """Add K to the matrix on the free DOFs (the assembler already set the prescribed rows and
+        columns to those of the identity)."""
+        PETSc = self._PETSc
+        self.A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)
+        self.A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
+        idx = np.where(self._bc_mask()[dofs], -1, dofs).astype(PETSc.IntType)
+        for e in range(len(cells)):
+            self.A.setValuesLocal(idx[e], idx[e], K[e], addv=PETSc.InsertMode.ADD_VALUES)
+
+    def _lift_point_couplings(self, cells, dofs, K) -> None:
+        """Lifting of the couplings: b += K (g − u) on the prescribed columns (as apply_lifting for
+        the forms), before the reverse scatter of b."""
+        PETSc = self._PETSc
+        z = self.u.vector.duplicate()
+        with z.localForm() as zl:
+            zl.set(0.0)
+        self._fpetsc.set_bc(z, self.bcs, self.u.vector, 1.0)          # g − u on the owned prescribed DOFs
+        z.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with z.localForm() as zl:
+            ze = zl.array[dofs]
+        z.destroy()
+        if np.any(ze != 0.0):
+            with self.b.localForm() as bl:
+                np.add.at(bl.array, dofs, np.einsum("uab,ub->ua", K, ze))
+
+    def _bc_mask(self) -> np.ndarray:
+        """(local DOFs incl. ghosts,) True at the prescribed DOFs."""
+        if self._bc_mask_cache is None:
+            mask = np.zeros(self.u.x.array.size, bool)
+            for bc in self.bcs:
+                mask[bc.dof_indices()[0]] = True
+            self._bc_mask_cache = mask
+        return self._bc_mask_cache
+
+    def strain_operators(self, cells) -> np.ndarray:
+        """(k, q, 6, n_e) Mandel strain at the Gauss points of local cells per displacement DOF of the
+        cell (n_e = 3 × nodes, node-major as in the dofmap), for affine cells: B_q u_e = ε_q."""
+        import basix
+
+        cells = np.asarray(cells, np.int32)
+        key = cells.tobytes()
+        if self._strain_operator_cache is not None and self._strain_operator_cache[0] == key:
+            return self._strain_operator_cache[1]
+        xi, _ = quadrature_rule(self.degree)
+        el = basix.create_element(basix.ElementFamily.P, basix.CellType.tetrahedron, self.degree,
+                                  basix.LagrangeVariant.equispaced)
+        G = np.transpose(el.tabulate(1, xi)[1:, :, :, 0], (1, 2, 0))      # (q, a, 3) reference gradients
+        X = self.mesh.geometry.x[self.mesh.geometry.dofmap.array.reshape(-1, 4)[cells]]
+        J = np.transpose(X[:, 1:] - X[:, :1], (0, 2, 1))                  # dx/dξ
+        dN = np.einsum("qaj,cjk->cqak", G, np.linalg.inv(J))              # (k, q, a, 3) physical gradients
+        k, nq, na = dN.shape[:3]
+        B = np.zeros((k, nq, 6, na, 3))
+        for i in range(3):
+            B[:, :, i, :, i] = dN[..., i]
+        for row, (i, j) in zip((3, 4, 5), ((1, 2), (0, 2), (0, 1))):      # √2 ε_ij = (∂_j u_i + ∂_i u_j)/√2
+            B[:, :, row, :, i] = dN[..., j] / SQRT2
+            B[:, :, row, :, j] = dN[..., i] / SQRT2
+        B = B.reshape(k, nq, 6, 3 * na)
+        self._strain_operator_cache = (key, B)
+        return B
 
     def solve_correction(self) -> float:
         """Solve ``J du = R`` and update ``u ← u − du``; return |du| (mm)."""

@@ -5,9 +5,10 @@ Owns the map from a reinforcement layout (the bars of ``hcg_fe2.geometry.reinfor
 same ``[reinforcement]`` table as the discrete runs) to steel *layers* of the macro cells, and
 the Gauss-point material that adds them to a concrete material:
 
-* :func:`segment_tet_lengths` — the length of a segment inside each of a set of tetrahedra (the
-  segment clipped by the tet's four half-spaces; a segment lying in a face or along an edge
-  shared by several tets is given to exactly one of them by a fixed symbolic perturbation);
+* :func:`segment_tet_intervals` / :func:`segment_tet_lengths` — the part of a segment inside each
+  of a set of tetrahedra, as a parameter interval / a length (the segment clipped by the tet's
+  four half-spaces; a segment lying in a face or along an edge shared by several tets is given
+  to exactly one of them by a fixed symbolic perturbation);
 * :func:`smear_bars` → :class:`SmearedSteel` — per macro cell the layers crossing it: volume
   fraction ρ = A_s ℓ_in / V_cell, unit direction d and the steel constants; parallel segments of
   the same steel in a cell are merged (their responses are identical under perfect bond);
@@ -16,8 +17,10 @@ the Gauss-point material that adds them to a concrete material:
   (:func:`hcg_fe2.ldpm.steel.uniaxial_j2`) and the consistent tangent
   (1 − Σρ) C_c + Σ ρ E_t (d⊗d)⊗(d⊗d) (Mandel, ``hcg_fe2.ldpm.mandel``). Points without steel
   pass the concrete response through untouched;
-* :func:`owned_cell_vertices` and :func:`reinforced_factory` (the ``[reinforcement]`` table of
-  an FE² configuration).
+* :class:`SteelState` — checkpoints and history columns of the steel state, shared with the
+  embedded steel of P2 cells (``hcg_fe2.fe2.embedded_steel``);
+* :func:`owned_cell_vertices`, :func:`reinforcement_layout` and :func:`reinforced_factory` (the
+  ``[reinforcement]`` table of an FE² configuration).
 """
 from __future__ import annotations
 
@@ -32,8 +35,9 @@ from hcg_fe2.geometry.reinforcement import bars_from_config, steel_properties
 from hcg_fe2.ldpm.mandel import mandel_dyads
 from hcg_fe2.ldpm.steel import uniaxial_j2
 
-__all__ = ["PERTURBATION", "segment_tet_lengths", "SmearedSteel", "smear_bars", "ReinforcedMaterial",
-           "owned_cell_vertices", "reinforced_factory", "check_table", "STEEL_STATE", "CONCRETE_FRACTIONS"]
+__all__ = ["PERTURBATION", "segment_tet_lengths", "segment_tet_intervals", "SmearedSteel", "smear_bars",
+           "ReinforcedMaterial", "SteelState", "owned_cell_vertices", "reinforcement_layout", "reinforced_factory",
+           "check_table", "STEEL_STATE", "CONCRETE_FRACTIONS"]
 
 #: Direction of the symbolic perturbation that assigns a segment lying in a shared face or edge
 #: to exactly one tet (generic: no mesh face of an axis-aligned or regular mesh contains it).
@@ -50,7 +54,23 @@ _TOL = 1e-12  # barycentric tolerance (scale free)
 # ----------------------------------------------------------------------------------------------
 
 def segment_tet_lengths(a, b, tets) -> np.ndarray:
-    """Length of the segment [a, b] inside each tetrahedron (mm).
+    """Length of the segment [a, b] inside each tetrahedron (mm): (hi − lo)·|b − a| with the
+    parameter interval of :func:`segment_tet_intervals`.
+
+    Args:
+        a, b: (3,) end points, mm.
+        tets: (k, 4, 3) vertex coordinates of k tetrahedra, mm.
+
+    Returns:
+        (k,) lengths ℓ_in ≥ 0.
+    """
+    lo, hi = segment_tet_intervals(a, b, tets)
+    return (hi - lo) * float(np.linalg.norm(np.asarray(b, float) - np.asarray(a, float)))
+
+
+def segment_tet_intervals(a, b, tets) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter interval [lo, hi] ⊂ [0, 1] of the part of p(s) = a + s (b − a) inside each
+    tetrahedron (lo = hi = 0 where the segment misses it).
 
     With the barycentric coordinates λ_i(s) = A_i + s B_i (i = 0..3) of p(s) = a + s (b − a), the
     part inside the tet is the interval of s ∈ [0, 1] where all λ_i ≥ 0 (the four half-spaces).
@@ -64,13 +84,13 @@ def segment_tet_lengths(a, b, tets) -> np.ndarray:
         tets: (k, 4, 3) vertex coordinates of k tetrahedra, mm.
 
     Returns:
-        (k,) lengths ℓ_in ≥ 0.
+        (lo, hi): (k,) each, lo ≤ hi.
     """
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     X = np.asarray(tets, float).reshape(-1, 4, 3)
     if X.shape[0] == 0:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
     T = np.transpose(X[:, 1:] - X[:, :1], (0, 2, 1))  # columns x_i − x_0
     Tinv = np.linalg.inv(T)  # rows ∇λ_1..3
     la = np.einsum("kij,kj->ki", Tinv, a - X[:, 0])
@@ -86,9 +106,8 @@ def segment_tet_lengths(a, b, tets) -> np.ndarray:
     hi = np.min(np.where(~par & (B < 0), s, np.inf), axis=1, initial=1.0)
     on_plane = par & (np.abs(A) <= _TOL)
     outside = (par & (A < -_TOL)) | (on_plane & (gdot <= 0.0))
-    length = np.clip(hi - lo, 0.0, None) * float(np.linalg.norm(b - a))
-    length[outside.any(axis=1)] = 0.0
-    return length
+    empty = outside.any(axis=1) | (hi <= lo)
+    return np.where(empty, 0.0, lo), np.where(empty, 0.0, hi)
 
 
 def _tet_volumes(X) -> np.ndarray:
@@ -241,7 +260,44 @@ def smear_bars(bars, cell_vertices, steel: dict | None = None) -> SmearedSteel:
 # the Gauss-point material
 # ----------------------------------------------------------------------------------------------
 
-class ReinforcedMaterial(MaterialWrapper):
+class SteelState:
+    """Checkpoints and history columns of the steel state of :class:`ReinforcedMaterial` and
+    ``hcg_fe2.fe2.embedded_steel.EmbeddedSteelMaterial``: (n, K) arrays :data:`STEEL_STATE`
+    whose first ``self.steel.count[p]`` columns belong to point p."""
+
+    def _point_state(self, p: int) -> dict:
+        """Each point's own steel entries only, so that checkpoints do not depend on the partition."""
+        n_l = int(self.steel.count[p])
+        return {k: (v[p, :n_l] if k in STEEL_STATE else v[p]).copy() for k, v in self._state.items()}
+
+    def _restore_point_state(self, p: int, data: dict) -> None:
+        n_l = int(self.steel.count[p])
+        for k, v in self._state.items():
+            if k in STEEL_STATE:
+                a = np.asarray(data[k], float)
+                if a.shape != (n_l,):
+                    raise InputError(f"checkpoint: Gauss point {int(self.global_index[p])} has {a.shape[0]} steel "
+                                     f"entries, the reinforcement {n_l}: keep the same configuration")
+                v[p] = 0.0
+                v[p, :n_l] = a
+            else:
+                v[p] = data[k]
+
+    def steel_history(self, comm=None) -> dict:
+        """``steel.max_stress_MPa`` and ``steel.max_plastic_strain`` (max |·| over the steel, and over
+        ranks with ``comm``; collective then), as the discrete runs' history columns."""
+        vals = np.array([np.abs(self._state["steel_stress"]).max(initial=0.0),
+                         np.abs(self._state["steel_plastic_strain"]).max(initial=0.0)])
+        if comm is not None:
+            from mpi4py import MPI
+
+            out = np.empty_like(vals)
+            comm.Allreduce(vals, out, op=MPI.MAX)   # element-wise (the pickled allreduce cannot max arrays)
+            vals = out
+        return {"steel.max_stress_MPa": float(vals[0]), "steel.max_plastic_strain": float(vals[1])}
+
+
+class ReinforcedMaterial(SteelState, MaterialWrapper):
     """Concrete material plus smeared steel layers, perfect bond (docs/fe2.md, "Reinforcement in FE²").
 
     ``σ = c σ_c(ε) + Σ_l ρ_l σ_s(ε_l) d_l⊗d_l`` with ``ε_l = d_l·ε·d_l`` and the consistent tangent
@@ -331,25 +387,6 @@ class ReinforcedMaterial(MaterialWrapper):
             trial[name][rows, slot] = v
         return stress, tangent, r.ok, trial
 
-    # ------------------------------------------------------------------ checkpoints
-    def _point_state(self, p: int) -> dict:
-        """Each point's own layers only, so that checkpoints do not depend on the partition."""
-        n_l = int(self.steel.count[p])
-        return {k: (v[p, :n_l] if k in STEEL_STATE else v[p]).copy() for k, v in self._state.items()}
-
-    def _restore_point_state(self, p: int, data: dict) -> None:
-        n_l = int(self.steel.count[p])
-        for k, v in self._state.items():
-            if k in STEEL_STATE:
-                a = np.asarray(data[k], float)
-                if a.shape != (n_l,):
-                    raise InputError(f"checkpoint: cell {int(self.global_index[p])} has {a.shape[0]} steel "
-                                     f"layers, the reinforcement {n_l}: keep the same configuration")
-                v[p] = 0.0
-                v[p, :n_l] = a
-            else:
-                v[p] = data[k]
-
     # ------------------------------------------------------------------ properties and output
     @property
     def elastic_tangent(self):
@@ -378,19 +415,6 @@ class ReinforcedMaterial(MaterialWrapper):
         out["steel_plastic_strain"] = self._extreme("steel_plastic_strain")
         out["steel_fraction"] = self.steel.total_fraction()
         return out
-
-    def steel_history(self, comm=None) -> dict:
-        """``steel.max_stress_MPa`` and ``steel.max_plastic_strain`` (max |·| over layers, and over
-        ranks with ``comm``; collective then), as the discrete runs' history columns."""
-        vals = np.array([np.abs(self._state["steel_stress"]).max(initial=0.0),
-                         np.abs(self._state["steel_plastic_strain"]).max(initial=0.0)])
-        if comm is not None:
-            from mpi4py import MPI
-
-            out = np.empty_like(vals)
-            comm.Allreduce(vals, out, op=MPI.MAX)   # element-wise (the pickled allreduce cannot max arrays)
-            vals = out
-        return {"steel.max_stress_MPa": float(vals[0]), "steel.max_plastic_strain": float(vals[1])}
 
     def statistics(self) -> dict:
         s = super().statistics()
@@ -431,16 +455,9 @@ def check_table(table: dict, bounds) -> None:
         raise InputError(f"reinforcement.concrete_fraction = {rule!r}; allowed: {', '.join(CONCRETE_FRACTIONS)}")
 
 
-def reinforced_factory(table: dict, concrete_factory, macro_mesh, bounds=None):
-    """``(n_points, global_index) -> ReinforcedMaterial`` for an FE² ``[reinforcement]`` table.
-
-    Args:
-        table: the ``[reinforcement]`` table (format of the discrete runs, docs/reinforcement.md,
-            plus ``concrete_fraction``, see :func:`check_table`).
-        concrete_factory: ``(n, global_index) -> GaussPointMaterial`` of the concrete.
-        macro_mesh: :class:`hcg_fe2.fe2.mesh.MacroMesh` (its owned cells are the points).
-        bounds: specimen bounding box ``(lo, hi)`` for layers/stirrups (default: the mesh's).
-    """
+def reinforcement_layout(table: dict, macro_mesh, bounds=None) -> tuple[list, dict, str]:
+    """(bars, steel properties, concrete fraction rule) of a checked FE² ``[reinforcement]``
+    table; ``bounds`` (specimen box for layers and stirrups) default to the mesh's (collective)."""
     if bounds is None:
         x = macro_mesh.mesh.geometry.x
         comm = macro_mesh.mesh.comm
@@ -451,8 +468,20 @@ def reinforced_factory(table: dict, concrete_factory, macro_mesh, bounds=None):
         bounds = (lo, hi)
     check_table(table, bounds)
     layout, rule = _split(table)
-    bars = bars_from_config(layout, bounds)
-    steel = steel_properties(layout)
+    return bars_from_config(layout, bounds), steel_properties(layout), rule
+
+
+def reinforced_factory(table: dict, concrete_factory, macro_mesh, bounds=None):
+    """``(n_points, global_index) -> ReinforcedMaterial`` for an FE² ``[reinforcement]`` table.
+
+    Args:
+        table: the ``[reinforcement]`` table (format of the discrete runs, docs/reinforcement.md,
+            plus ``concrete_fraction``, see :func:`check_table`).
+        concrete_factory: ``(n, global_index) -> GaussPointMaterial`` of the concrete.
+        macro_mesh: :class:`hcg_fe2.fe2.mesh.MacroMesh` (its owned cells are the points).
+        bounds: specimen bounding box ``(lo, hi)`` for layers/stirrups (default: the mesh's).
+    """
+    bars, steel, rule = reinforcement_layout(table, macro_mesh, bounds)
     verts = owned_cell_vertices(macro_mesh)
 
     def factory(n, gi):

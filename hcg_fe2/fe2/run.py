@@ -15,9 +15,9 @@ output files of a run folder:
   increment's wall time and the rest, s), with adaptive RVEs the
   largest activation indicator so far (``max_indicator``; > threshold: some RVE active) and the
   smallest acoustic ratio of the committed RVE tangents (``min_acoustic_ratio``; ≤ 0: loss of
-  ellipticity, ``hcg_fe2.fe2.localization``); with a ``[reinforcement]``
-  table (smeared steel, ``hcg_fe2.fe2.reinforcement``) also ``steel.max_stress_MPa`` and
-  ``steel.max_plastic_strain``;
+  ellipticity, ``hcg_fe2.fe2.localization``); with a ``[reinforcement]`` table (smeared steel
+  in P1 cells, ``hcg_fe2.fe2.reinforcement``; embedded in P2 cells,
+  ``hcg_fe2.fe2.embedded_steel``) also ``steel.max_stress_MPa`` and ``steel.max_plastic_strain``;
 * ``run.json`` — config, mesh, material and RVE statistics (summed over ranks), timers,
   versions;
 * ``fields.xdmf`` — displacement (P1) and cell averages (DG0) of stress, strain and the
@@ -39,6 +39,7 @@ import numpy as np
 from hcg_fe2.config import add_run_command, ANY
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic, LDPMHomogenizedElastic
+from hcg_fe2.fe2.embedded_steel import embedded_factory
 from hcg_fe2.fe2.mesh import build_macro_mesh, PLANE_TAGS, SURFACE_ALIASES, SurfaceRegion
 from hcg_fe2.fe2.newton import ConvergenceError, IncrementalSolver, NewtonOptions, StepOptions, StepRecord
 from hcg_fe2.fe2.problem import COMPONENTS, POINTS_PER_CELL, Dirichlet, MacroProblem, point_barycentric
@@ -241,10 +242,6 @@ def _validate(cfg: dict) -> None:
         raise InputError(f"material.threshold = {thr!r} must be a number > 0 (≤ 1 to activate before the elastic limit)")
     if "reinforcement" in cfg:
         check_table(cfg["reinforcement"], make_shape(m.get("shape", "prism"), m.get("size")).bounds())
-        if mesh_degree(cfg) != 1:
-            raise InputError("mesh.degree = 2 cannot be used with a [reinforcement] table: steel smeared over the "
-                             "points of the cells a bar crosses does not act as a continuous bar in P2 cells "
-                             "(docs/fe2.md, \"Macro problem\"); use mesh.degree = 1")
     bounds = make_shape(m.get("shape", "prism"), m.get("size")).bounds()
     for r in _parse_regions(cfg):
         r.check_overlaps(bounds)
@@ -280,7 +277,9 @@ def build_material_factory(cfg: dict, macro_mesh=None):
             raise ValueError("build_material_factory: a [reinforcement] table needs the macro mesh")
         concrete = build_material_factory({k: v for k, v in cfg.items() if k != "reinforcement"}, macro_mesh)
         bounds = make_shape(cfg["mesh"].get("shape", "prism"), cfg["mesh"].get("size")).bounds()
-        return reinforced_factory(cfg["reinforcement"], concrete, macro_mesh, bounds)
+        if mesh_degree(cfg) == 1:     # steel smeared at the cell's point (= integrated along the bar)
+            return reinforced_factory(cfg["reinforcement"], concrete, macro_mesh, bounds)
+        return embedded_factory(cfg["reinforcement"], concrete, macro_mesh, mesh_degree(cfg), bounds)
     mat = cfg["material"]
     model = mat.get("model", "rve")
     if model == "isotropic_elastic":
