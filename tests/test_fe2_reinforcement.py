@@ -21,6 +21,7 @@ from mpi4py import MPI
 
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.analytic_materials import DamageHardening, IsotropicElastic
+from hcg_fe2.fe2.embedded_steel import EmbeddedSteelMaterial, embed_bars
 from hcg_fe2.fe2.mesh import MacroMesh, build_macro_mesh
 from hcg_fe2.fe2.newton import IncrementalSolver, NewtonOptions, StepOptions
 from hcg_fe2.fe2.problem import Dirichlet, MacroProblem
@@ -385,7 +386,8 @@ def test_smeared_prism_matches_the_discrete_rc_prism(tmp_path):
     """The discrete RC prism of tests/test_reinforcement.py (50 × 50 × 150 mm, central bar of 8 mm,
     same end conditions) against FE² on a gmsh mesh of the same prism with the bar smeared: the
     concrete is isotropic with the E_c that makes the FE² plain prism as stiff as the discrete
-    plain prism (ν = 0.2), and the axial rigidities with the bar agree within 3 %."""
+    plain prism (ν = 0.2), and the axial rigidities with the bar agree within 3 %; so does FE² in
+    P2 cells with the bar integrated along its line (docs/fe2.md, "Embedded steel in P2 cells")."""
     from tests import test_reinforcement as tr
 
     spec_file = str(tmp_path / "prism_bar.h5")
@@ -407,8 +409,8 @@ def test_smeared_prism_matches_the_discrete_rc_prism(tmp_path):
     bcs = [Dirichlet("bottom", c) for c in range(3)] + [Dirichlet("top", 0), Dirichlet("top", 1),
                                                        Dirichlet("top", 2, 0.0, delta)]
 
-    def rigidity(factory):
-        p = MacroProblem(mm, factory, bcs)
+    def rigidity(factory, degree=1):
+        p = MacroProblem(mm, factory, bcs, degree=degree)
         IncrementalSolver(p, NewtonOptions(rtol=1e-12)).advance_to(1.0)
         ea = p.reactions()["top"][2] / delta * tr.L
         p.destroy()
@@ -423,10 +425,16 @@ def test_smeared_prism_matches_the_discrete_rc_prism(tmp_path):
                                                         smear_bars([bar_fe2], verts)))
     e_c_nominal = ea_plain_d / (tr.W * tr.W)
     mix = e_c_nominal * (tr.W ** 2 - tr.A_S) + E_S * tr.A_S
+    # P2 cells with the bar integrated along its line (its own E_c: the P2 plain prism is softer)
+    e_c2 = e_ref * ea_plain_d / rigidity(lambda n, gi: IsotropicElastic(e_ref, 0.2, n, gi), 2)
+    ea_rc_2 = rigidity(lambda n, gi: EmbeddedSteelMaterial(IsotropicElastic(e_c2, 0.2, n, gi),
+                                                           embed_bars([bar_fe2], verts, 2)), 2)
     print(f"discrete: EA plain {ea_plain_d:.6g}, RC {ea_rc_d:.6g} N; FE² RC {ea_rc_f:.6g} N "
           f"(E_c {e_c:.5g} MPa): FE²/discrete − 1 = {ea_rc_f / ea_rc_d - 1:+.2%}, FE²/mixture − 1 = "
-          f"{ea_rc_f / mix - 1:+.2%}")
+          f"{ea_rc_f / mix - 1:+.2%}; P2 embedded {ea_rc_2:.6g} N (E_c {e_c2:.5g} MPa): "
+          f"{ea_rc_2 / ea_rc_d - 1:+.2%}")
     assert abs(ea_rc_f / ea_rc_d - 1.0) < 0.03
+    assert abs(ea_rc_2 / ea_rc_d - 1.0) < 0.03
 
 
 # ---------------------------------------------------------------------------------------- MPI
