@@ -301,6 +301,20 @@ def _hardening_reference(prism):
     return make, bcs, ref
 
 
+def _fail_material_call(problem, call: int) -> None:
+    """Make material evaluation number ``call`` (1-based, from now on) of ``problem`` report one
+    failed Gauss point (after evaluating)."""
+    calls = {"n": 0}
+    orig = problem.update_material
+
+    def failing_update():
+        calls["n"] += 1
+        ok, nf = orig()
+        return (False, 1) if calls["n"] == call else (ok, nf)
+
+    problem.update_material = failing_update
+
+
 def test_material_backtracking_converges_without_cutback(prism):
     """``newton.material_backtracks``: a Gauss-point failure at the iterate after the second
     correction (forced once) halves that correction instead of failing the attempt; Newton then
@@ -308,15 +322,7 @@ def test_material_backtracking_converges_without_cutback(prism):
     make, bcs, ref = _hardening_reference(prism)
     for backtracks, expect_cutbacks in ((0, 1), (2, 0)):
         a = MacroProblem(prism, make, bcs)
-        calls = {"n": 0}
-        orig = a.update_material
-
-        def failing_update(orig=orig, calls=calls):
-            calls["n"] += 1
-            ok, nf = orig()
-            return (False, 1) if calls["n"] == 3 else (ok, nf)   # the iterate after the 2nd correction
-
-        a.update_material = failing_update
+        _fail_material_call(a, 3)   # the iterate after the 2nd correction
         s = IncrementalSolver(a, NewtonOptions(rtol=1e-12, atol=1e-10, material_backtracks=backtracks),
                               StepOptions(grow_factor=1.0))
         s.advance_to(1.0, nominal_increment=0.5)
@@ -455,15 +461,7 @@ def test_forward_euler_material_backtracks_halve_the_first_correction(prism):
     IncrementalSolver(ref, NewtonOptions(rtol=1e-12, atol=1e-10)).advance_to(1.0)
     for corrections, backtracks, expect_cutbacks in ((2, 2, 0), (2, 0, 1), (1, 2, 1)):
         a = MacroProblem(prism, make, bcs)
-        calls = {"n": 0}
-        orig = a.update_material
-
-        def failing_update(orig=orig, calls=calls):
-            calls["n"] += 1
-            ok, nf = orig()
-            return (False, 1) if calls["n"] == 2 else (ok, nf)   # the iterate after the 1st correction
-
-        a.update_material = failing_update
+        _fail_material_call(a, 2)   # the iterate after the 1st correction
         s = IncrementalSolver(a, NewtonOptions(scheme="forward_euler", corrections=corrections, rtol=1e-12,
                                                atol=1e-10, material_backtracks=backtracks),
                               StepOptions(grow_factor=1.0))

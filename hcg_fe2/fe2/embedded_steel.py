@@ -42,8 +42,8 @@ import numpy as np
 from hcg_fe2.errors import InputError
 from hcg_fe2.fe2.material import GaussPointMaterial, MaterialWrapper
 from hcg_fe2.fe2.problem import POINTS_PER_CELL, point_barycentric, quadrature_rule
-from hcg_fe2.fe2.reinforcement import (CONCRETE_FRACTIONS, STEEL_STATE, SteelState, owned_cell_vertices,
-                                       reinforcement_layout, segment_tet_intervals)
+from hcg_fe2.fe2.reinforcement import (STEEL_STATE, SteelState, owned_cell_vertices, reinforcement_layout,
+                                       segment_tet_intervals)
 from hcg_fe2.geometry.reinforcement import steel_properties
 from hcg_fe2.ldpm.mandel import mandel_dyads
 from hcg_fe2.ldpm.steel import uniaxial_j2
@@ -219,34 +219,14 @@ class EmbeddedSteelMaterial(SteelState, MaterialWrapper):
     def __init__(self, concrete: GaussPointMaterial, steel: LineSteel, concrete_fraction: str = "mixture"):
         if steel.n_points != concrete.n_points:
             raise InputError(f"embedded steel has {steel.n_points} points, the concrete material {concrete.n_points}")
-        if concrete_fraction not in CONCRETE_FRACTIONS:
-            raise InputError(f"reinforcement.concrete_fraction = {concrete_fraction!r}; allowed: "
-                             f"{', '.join(CONCRETE_FRACTIONS)}")
         self.steel = steel
         ppc = steel.points_per_cell
-        if concrete_fraction == "mixture":
-            bad = np.flatnonzero(steel.cell_fraction >= 1.0)
-            if bad.size:
-                c = int(bad[np.argmax(steel.cell_fraction[bad])])
-                raise InputError(f"reinforcement: steel volume fraction {steel.cell_fraction[c]:.3g} >= 1 in macro "
-                                 f"cell {int(concrete.global_index[ppc * c]) // ppc}: the bars need macro cells much "
-                                 "larger than the bars (coarser mesh.element_size)")
-            self.fraction_c = np.repeat(1.0 - steel.cell_fraction, ppc)
-        else:
-            self.fraction_c = np.ones(steel.n_points)
-        self.concrete_fraction_rule = concrete_fraction
+        self._set_concrete_fraction(concrete_fraction, np.repeat(steel.cell_fraction, ppc),
+                                    np.asarray(concrete.global_index) // ppc)
         self.name = f"embedded_{concrete.name}"
         self._steel_cells = np.unique(steel.cell)
         self._coupling = None
         super().__init__(concrete)
-
-    @property
-    def last_failure(self) -> str:
-        return self.concrete.last_failure
-
-    def _initial_state(self, n):
-        K = self.steel.n_slots
-        return {k: np.zeros((n, K)) for k in STEEL_STATE}
 
     def _evaluate(self, strain, state, points):
         r = self.concrete.update(strain, points)

@@ -263,7 +263,34 @@ def smear_bars(bars, cell_vertices, steel: dict | None = None) -> SmearedSteel:
 class SteelState:
     """Checkpoints and history columns of the steel state of :class:`ReinforcedMaterial` and
     ``hcg_fe2.fe2.embedded_steel.EmbeddedSteelMaterial``: (n, K) arrays :data:`STEEL_STATE`
-    whose first ``self.steel.count[p]`` columns belong to point p."""
+    whose first ``self.steel.count[p]`` columns belong to point p; the concrete fraction c of
+    every point; the concrete's failure message."""
+
+    def _set_concrete_fraction(self, rule: str, total, cell_ids) -> None:
+        """``fraction_c`` (n,): ``1 − total`` (``"mixture"``; InputError where the steel fraction
+        ``total`` of a point is ≥ 1, naming the macro cell ``cell_ids[p]``) or 1 (``"embedded"``)."""
+        if rule not in CONCRETE_FRACTIONS:
+            raise InputError(f"reinforcement.concrete_fraction = {rule!r}; allowed: {', '.join(CONCRETE_FRACTIONS)}")
+        total = np.asarray(total, float)
+        if rule == "mixture":
+            bad = np.flatnonzero(total >= 1.0)
+            if bad.size:
+                p = int(bad[np.argmax(total[bad])])
+                raise InputError(f"reinforcement: steel volume fraction {total[p]:.3g} >= 1 in macro cell "
+                                 f"{int(cell_ids[p])}: the bars need macro cells much larger than the bars "
+                                 "(coarser mesh.element_size)")
+            self.fraction_c = 1.0 - total
+        else:
+            self.fraction_c = np.ones(total.shape[0])
+        self.concrete_fraction_rule = rule
+
+    @property
+    def last_failure(self) -> str:
+        return self.concrete.last_failure
+
+    def _initial_state(self, n):
+        K = self.steel.n_slots
+        return {k: np.zeros((n, K)) for k in STEEL_STATE}
 
     def _point_state(self, p: int) -> dict:
         """Each point's own steel entries only, so that checkpoints do not depend on the partition."""
@@ -321,33 +348,11 @@ class ReinforcedMaterial(SteelState, MaterialWrapper):
     def __init__(self, concrete: GaussPointMaterial, steel: SmearedSteel, concrete_fraction: str = "mixture"):
         if steel.n_points != concrete.n_points:
             raise InputError(f"smeared steel has {steel.n_points} points, the concrete material {concrete.n_points}")
-        if concrete_fraction not in CONCRETE_FRACTIONS:
-            raise InputError(f"reinforcement.concrete_fraction = {concrete_fraction!r}; allowed: "
-                             f"{', '.join(CONCRETE_FRACTIONS)}")
         self.steel = steel
-        self.concrete_fraction_rule = concrete_fraction
-        total = steel.total_fraction()
-        if concrete_fraction == "mixture":
-            bad = np.flatnonzero(total >= 1.0)
-            if bad.size:
-                p = int(bad[np.argmax(total[bad])])
-                raise InputError(f"reinforcement: steel volume fraction {total[p]:.3g} >= 1 in macro cell "
-                                 f"{int(concrete.global_index[p])}: the smeared bars need macro cells much larger "
-                                 "than the bars (coarser mesh.element_size)")
-            self.fraction_c = 1.0 - total
-        else:
-            self.fraction_c = np.ones(steel.n_points)
+        self._set_concrete_fraction(concrete_fraction, steel.total_fraction(), concrete.global_index)
         self.name = f"reinforced_{concrete.name}"
         self._steel_pts = steel.steel_points()
         super().__init__(concrete)
-
-    @property
-    def last_failure(self) -> str:
-        return self.concrete.last_failure
-
-    def _initial_state(self, n):
-        K = self.steel.n_slots
-        return {k: np.zeros((n, K)) for k in STEEL_STATE}
 
     # ------------------------------------------------------------------ evaluation
     def _evaluate(self, strain, state, points):
