@@ -560,7 +560,7 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
 
     s = IncrementalSolver(p, NewtonOptions(rtol=args.rtol, max_iterations=15, line_search=args.line_search,
                                            material_backtracks=args.material_backtracks, scheme=args.scheme,
-                                           corrections=args.corrections),
+                                           corrections=args.corrections, residual_limit=args.residual_limit),
                           StepOptions(max_cutbacks=4),
                           on_step=on_step)
     stop = ""
@@ -1000,6 +1000,9 @@ def main(argv=None):
                          "(use many small increments; the residual each leaves is printed)")
     ap.add_argument("--corrections", type=int, default=1,
                     help="[newton] corrections: forward Euler, corrections per increment (fewer once |R| <= rtol |F_int|)")
+    ap.add_argument("--residual-limit", type=float, default=None,
+                    help="[newton] residual_limit: forward Euler, cut back an increment that leaves |R| above "
+                         "this × |F_int|")
     ap.add_argument("--concrete", choices=("rve", "rankine_damage"), default="rve",
                     help="the material of the cells: an RVE per cell, or the local Rankine damage continuum whose "
                          "uniaxial curve is the RVE's tension curve along x (no RVE solves; notched and bending "

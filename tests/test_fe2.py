@@ -473,6 +473,38 @@ def test_forward_euler_material_backtracks_halve_the_first_correction(prism):
         assert d < 1e-10, (corrections, backtracks, d)
 
 
+def test_forward_euler_residual_limit_cuts_back_unbalanced_increments(prism):
+    """``newton.residual_limit``: forward Euler on the hardening-damage prism with 4 increments
+    leaves residuals up to r_max; with the limit at r_max/(4 |F_int|) the increments that leave
+    more are cut back (the increment grows back after easy ones), every accepted increment leaves
+    at most limit · |F_int|, and the end state is closer to the Newton solution than without the
+    limit (measured: 10 cut-backs, 20 increments, error 1.3e-4 against 3.2e-3)."""
+    make, bcs, ref = _hardening_reference(prism)
+
+    def run_euler(limit):
+        a = MacroProblem(prism, make, bcs)
+        f_int = []
+        s = IncrementalSolver(a, NewtonOptions(scheme="forward_euler", residual_limit=limit),
+                              StepOptions(max_cutbacks=8),
+                              on_step=lambda rec: f_int.append(float(a.b_int.norm())))
+        recs = s.advance_to(1.0, nominal_increment=0.25)
+        left = np.array([r.residuals[-1] for r in recs])
+        err = np.abs(a.u.x.array - ref.u.x.array).max() / np.abs(ref.u.x.array).max()
+        return s.total_cutbacks, left, np.array(f_int), err
+
+    cut0, left0, f0, err0 = run_euler(None)
+    limit = float(np.max(left0 / f0)) / 4.0
+    cut1, left1, f1, err1 = run_euler(limit)
+    print(f"no limit: {cut0} cut-backs, largest |R|/|F_int| left {np.max(left0 / f0):.2e}, error {err0:.1e}; "
+          f"limit {limit:.2e}: {cut1} cut-backs, {left1.size} increments, largest {np.max(left1 / f1):.2e}, "
+          f"error {err1:.1e}")
+    assert cut0 == 0 and cut1 >= 1
+    assert np.all(left1 <= limit * f1)
+    assert err1 < err0
+    with pytest.raises(InputError, match="newton.residual_limit"):
+        NewtonOptions.from_dict({"scheme": "forward_euler", "residual_limit": 0.0})
+
+
 def test_cutback_restores_rve_states_exactly(cube, rve_spec, rve_direct_run):
     """A forced Gauss-point failure in the middle of a nonlinear RVE step: every RVE's committed
     state is untouched, and the retried (halved) increments give bitwise the direct result."""

@@ -89,6 +89,10 @@ class NewtonOptions:
             "Forward Euler with equilibrium correction").
             max_iterations and line_search are not used.
         corrections: corrections per increment of the ``"forward_euler"`` scheme (≥ 1).
+        residual_limit: ``"forward_euler"`` only: an increment whose corrections leave a free
+            residual above ``residual_limit · |F_int|`` is cut back ("residual above limit"), which
+            bounds the out-of-balance force carried into the next increment. None (default): no
+            bound.
     """
 
     rtol: float = 1e-8
@@ -101,6 +105,7 @@ class NewtonOptions:
     line_search: int = 0
     scheme: str = "newton"
     corrections: int = 1
+    residual_limit: float | None = None
 
     @classmethod
     def from_dict(cls, d: dict) -> "NewtonOptions":
@@ -118,6 +123,8 @@ class NewtonOptions:
             raise InputError(f"newton.scheme = {o.scheme!r} must be one of {', '.join(SCHEMES)}")
         if not (isinstance(o.corrections, int) and 1 <= o.corrections <= 100):
             raise InputError(f"newton.corrections = {o.corrections!r} must be an integer in [1, 100]")
+        if o.residual_limit is not None:
+            require_positive("newton.residual_limit", o.residual_limit)
         return o
 
 
@@ -133,7 +140,7 @@ class NewtonResult:
         rates: observed convergence orders.
         reason: "converged", "accepted" (forward Euler, after its corrections), "material
             failure", "max iterations", "diverged", "non-finite residual", "linear solve
-            failed" or "prescribed values not reached" (forward Euler).
+            failed", "prescribed values not reached" or "residual above limit" (forward Euler).
         failed_points: Gauss points that failed (all ranks), at the last evaluation.
     """
 
@@ -236,6 +243,8 @@ def newton_solve(problem, options: NewtonOptions = NewtonOptions()) -> NewtonRes
                 # the further (Newton) corrections left the increment further out of balance than
                 # it started (load increment and carried residual): diverged, cut back
                 return NewtonResult(False, k, residuals, increments, [], "diverged")
+            if options.residual_limit is not None and r > options.residual_limit * f_ref:
+                return NewtonResult(False, k, residuals, increments, [], "residual above limit")
             return NewtonResult(True, k, residuals, increments, [], "accepted")
         if k == n_iter:
             break

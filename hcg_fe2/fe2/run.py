@@ -74,7 +74,7 @@ SCHEMA = {
              "easy_iterations": ANY},
     "newton": {"rtol": ANY, "atol": ANY, "stol": ANY, "max_iterations": ANY, "divergence_factor": ANY,
                "rate_floor": ANY, "material_backtracks": ANY, "line_search": ANY,
-               "scheme": ANY, "corrections": ANY},
+               "scheme": ANY, "corrections": ANY, "residual_limit": ANY},
     "reinforcement": ANY,  # the table of the discrete runs (docs/reinforcement.md), smeared: docs/fe2.md
     "output": {"fields_every": ANY, "checkpoint_every": ANY, "xdmf": ANY,
                "monitor": [{"surface": ANY, "region": ANY, "name": ANY}],
