@@ -139,11 +139,13 @@ def test_p2_elastic_rc_prism_is_the_rule_of_mixtures_and_one_correction_solves_i
 
         def smeared(n, gi, E_c=E_c):
             vq = owned_cell_vertices(mm, 4)
-            return ReinforcedMaterial(concrete(n, gi), smear_bars([bar], vq, {"youngs_modulus": E_S, "hardening_modulus": 0.0}), "embedded")
+            layers = smear_bars([bar], vq, {"youngs_modulus": E_S, "hardening_modulus": 0.0})
+            return ReinforcedMaterial(concrete(n, gi), layers, "embedded")
 
         Fs, *_ = _axial(mm, smeared, [eps * L], 2)
         print(f"E_c = {E_c:g} MPa: embedded F = {F[0]:.6f} N (rule of mixtures {expected:.6f}, error {err:.1e}); "
-              f"Newton corrections {recs_n[0].iterations} (|R| {recs_n[0].residuals[-1]:.1e} N), forward Euler vs Newton {d_fe:.1e}; smeared over the P2 points {Fs[0]:.3f} N")
+              f"Newton corrections {recs_n[0].iterations} (|R| {recs_n[0].residuals[-1]:.1e} N), forward Euler vs "
+              f"Newton {d_fe:.1e}; smeared over the P2 points {Fs[0]:.3f} N")
         assert err < 1e-8
         assert np.allclose(sig, E_S * eps, rtol=1e-8, atol=0)
         # the one correction lands on the solution: Newton stops after it (|R| ≤ 1e-13 |F_int|), and

@@ -290,8 +290,8 @@ class EmbeddedSteelMaterial(SteelState, MaterialWrapper):
         PP = np.einsum("li,lj->lij", st.mandel, st.mandel)
         for q in range(ppc):
             rows = ppc * st.cell + q
-            np.add.at(out, rows, (st.weight * st.psi[:, q] ** 2 * st.youngs_modulus / st.point_volume[rows])[:, None, None]
-                      * PP)
+            k = st.weight * st.psi[:, q] ** 2 * st.youngs_modulus / st.point_volume[rows]
+            np.add.at(out, rows, k[:, None, None] * PP)
         return out
 
     def _cell_extreme(self, name: str) -> np.ndarray:
