@@ -882,18 +882,18 @@ def merge(args):
     # the mesh spread per regularization: peaks, and the work ∫F du up to the smallest final
     # displacement of its runs (runs that stopped early are compared where they all got to)
     for key in sorted({_variant(r) for r in results}):
-        mat, reg, switch, pre, crack, beta, split, aligned, degree, width = key
+        mat, reg, switch, pre, crack, beta, split, aligned, degree, width, oliver = key
         pre = ", ".join(x for x in (pre, f"fixed crack, β = {beta:g}" if crack == "fixed" else "",
                                     "microplane" if crack == "microplane" else "",
                                     "secant split" if split == "secant" else "", "aligned" if aligned else "",
-                                    "P2" if degree == 2 else "",
+                                    "P2" if degree == 2 else "", "Oliver width" if oliver else "",
                                     f"point width {width:.3g} h" if width != 1.0 else "") if x)
         rs = [r for r in results if _variant(r) == key]
         u_common = min(r["last_deflection_mm"] for r in rs)
         peaks = [r["peak_N"] for r in rs]
         works = [work_until(np.array(r["curve"]), u_common) for r in rs]
         print(f"{reg}" + (f", {switch} switch" if switch else "") + (f" ({mat}{', ' + pre if pre else ''})"
-                                                                    if mat != "rve" else "") + ": peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
+                                                                    if mat != "rve" or pre else "") + ": peaks " + " / ".join(f"{x:.1f}" for x in peaks) + f" N (spread max/min − 1 = "
               f"{100 * (max(peaks) / min(peaks) - 1):.1f} %); ∫F du to u = {u_common:.4f} mm: "
               + " / ".join(f"{x:.2f}" for x in works) + f" N·mm (spread {100 * (max(works) / min(works) - 1):.1f} %)"
               + " for h = " + " / ".join(f"{r['element_size']:g}" for r in rs) + " mm")
