@@ -226,11 +226,14 @@ def test_p2_config_run_yields_and_restarts(tmp_path):
         assert np.array_equal(h[k], h2[k]), k
 
 
-def _p2_history(comm):
+SHORT_BAR = [Bar("short", np.array([[20.0, 20.0, 2.0], [20.0, 20.0, 22.0]]), 12.0, 350.0)]
+
+
+def _p2_history(comm, bars=None):
     """A P2 RC prism on ``comm``: damage-hardening concrete, an inclined yielding bar and a
-    straight one; tension through yield, unloading, reloading with a lateral shear."""
+    straight one (or ``bars``); tension through yield, unloading, reloading with a lateral shear."""
     mm = build_macro_mesh(Prism(W, W, L), H_MESH, comm)
-    bars = [central_bar(30.0), Bar("a", np.array([[5.0, 8.0, 0.0], [52.0, 40.0, 120.0]]), 6.0, 350.0)]
+    bars = bars or [central_bar(30.0), Bar("a", np.array([[5.0, 8.0, 0.0], [52.0, 40.0, 120.0]]), 6.0, 350.0)]
     fac = embedded_factory(mm, lambda n, gi: DamageHardening(3e4, 0.2, 1e-4, 0.5, n, gi), bars, 2,
                            {"hardening_modulus": 1500.0}, "mixture")
     p = MacroProblem(mm, fac, [Dirichlet("bottom", c) for c in range(3)]
@@ -243,27 +246,32 @@ def _p2_history(comm):
     st = p.material.state()["steel_stress"]
     sigma = p.gather_by_global_cell(np.abs(st).max(axis=1, initial=0.0))
     n_min = comm.allreduce(p.n_points, op=MPI.MIN)
+    steel_min = comm.allreduce(p.material.steel.n_line_points, op=MPI.MIN)
     p.destroy()
-    return np.array(rows), sigma, n_min
+    return np.array(rows), sigma, n_min, steel_min
 
 
 @pytest.mark.mpi
-def test_p2_embedded_steel_one_and_two_ranks_agree():
+@pytest.mark.parametrize("short", [False, True], ids=["bars through", "bar on one rank"])
+def test_p2_embedded_steel_one_and_two_ranks_agree(short):
     """The P2 RC prism with embedded bars on 1 and 2 ranks (line points and their couplings
-    split with the cells): reactions and the largest steel stress at every Gauss point agree to
-    1e-10."""
-    world = _p2_history(WORLD)
+    split with the cells; or one short bar that only one rank holds, the other assembling no
+    coupling): reactions and the largest steel stress at every Gauss point agree to 1e-10."""
+    bars = SHORT_BAR if short else None
+    world = _p2_history(WORLD, bars)
     assert world[2] > 0
+    if short and WORLD.size > 1:
+        assert world[3] == 0          # a rank without steel
     err = None
     if WORLD.rank == 0:
-        one = _p2_history(SELF)
+        one = _p2_history(SELF, bars)
         try:
             d_f = np.abs(world[0] - one[0]).max() / np.abs(one[0]).max()
             d_s = np.abs(world[1] - one[1]).max() / np.abs(one[1]).max()
             print(f"P2 embedded steel, 1 vs {WORLD.size} ranks: reactions {d_f:.1e}, steel stresses {d_s:.1e}; "
                   f"max steel stress {np.abs(one[1]).max():.1f} MPa")
             assert d_f < 1e-10 and d_s < 1e-10
-            assert np.abs(one[1]).max() >= 350.0
+            assert np.abs(one[1]).max() >= (100.0 if short else 350.0)
         except Exception as exc:
             err = f"{type(exc).__name__}: {exc}"
     err = WORLD.bcast(err, root=0)

@@ -387,19 +387,22 @@ class MacroProblem:
     # couplings between the Gauss points of a cell (embedded steel: hcg_fe2.fe2.embedded_steel)
     def _point_couplings(self):
         """``(cells, dofs (u, n_e), K (u, n_e, n_e))`` of the material's couplings between the points
-        of a cell (``material.cell_coupling()``, blocks q ≠ r), or None."""
+        of a cell (``material.cell_coupling()``, blocks q ≠ r; u = 0 on a rank without any), or None
+        for a material without couplings. The same on every rank (the matrix flush and the
+        lifting are collective)."""
         get = getattr(self.material, "cell_coupling", None)
-        blocks = get() if get is not None else None
-        if blocks is None:
+        if get is None:
             return None
-        cells, M = blocks
+        blocks = get()
+        ppc = self.points_per_cell
+        cells, M = blocks if blocks is not None else (np.zeros(0, np.int64), np.zeros((0, ppc, ppc, 6, 6)))
         M = np.array(M, float, copy=True)
         q = np.arange(M.shape[1])
         M[:, q, q] = 0.0                     # the diagonal blocks are in the points' tangents
         B = self.strain_operators(cells)     # (u, q, 6, n_e)
         K = np.einsum("uqia,uqrij,urjb->uab", B, M, B)
         nodes = self.V.dofmap.list.array.reshape(self.n_cells_local, -1)[cells]
-        dofs = (self._bs * nodes[:, :, None] + np.arange(self._bs)).reshape(len(cells), -1)
+        dofs = (self._bs * nodes[:, :, None] + np.arange(self._bs)).reshape(len(cells), self._bs * nodes.shape[1])
         return cells, dofs, K
 
     def _add_point_couplings(self, cells, dofs, K) -> None:
