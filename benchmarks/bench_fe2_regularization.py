@@ -548,6 +548,11 @@ def run_case(args, h, regularization, spec, comm, threshold=0.8):
             partial = {"element_size": h, "regularization": regularization, "concrete": args.concrete,
                        "band_switch": args.band_switch if post_peak else "",
                        "rankine_prepeak": args.rankine_prepeak if args.concrete == "rankine_damage" else "",
+                       "rankine_crack": args.rankine_crack if args.concrete == "rankine_damage" else "",
+                       "shear_retention": args.shear_retention if args.rankine_crack == "fixed" else None,
+                       "band_width": args.band_width if post_peak else "",
+                       "band_split": args.band_split if post_peak else "", "aligned": bool(args.aligned),
+                       "degree": args.degree, "point_width": args.point_width,
                        "cells": mm.n_cells, "curve": rows,
                        "scheme": args.scheme, "max_residual_left_N": left[0],
                        "stopped": f"interrupted after λ = {rec.load_factor:.6g} (partial record)"}
