@@ -5,8 +5,9 @@
 Geometry (line weights sum to the bar volume, the Gauss-point interpolation of the strain is
 exact in P2 cells, the hand-made strain operator of the couplings equals DOLFINx's strain), an
 elastic RC prism on an unstructured P2 mesh against the rule of mixtures, the consistent tangent
-(one forward-Euler correction solves the linear problem), the yield plateau, P1 equal to the
-smeared steel, and a configuration run with restart.
+(one forward-Euler correction solves the linear problem; Newton's quadratic rate with damage
+and yielding), the yield plateau, P1 equal to the smeared steel, and a configuration run with
+restart.
 """
 from __future__ import annotations
 
@@ -153,11 +154,9 @@ def test_p2_elastic_rc_prism_is_the_rule_of_mixtures_and_one_correction_solves_i
         assert recs_n[0].iterations == 1 and len(recs) == 1 and d_fe < 1e-10
 
 
-def test_p2_yield_plateau_and_quadratic_newton(prism_mesh):
+def test_p2_yield_plateau(prism_mesh):
     """Nearly stiffness-free concrete (E_c = 1e-3 MPa), H = 0: after yield the bar carries
-    f_y A_s exactly (1e-10); with H > 0 the slope is A_s E_s H/(E_s + H) (+ concrete), 1e-9; the
-    macro Newton converges quadratically through yield (the last observed order of every
-    increment ≥ 1.8, once the line points have settled on their branch)."""
+    f_y A_s exactly (1e-10); with H > 0 the slope is A_s E_s H/(E_s + H) (+ concrete), 1e-9."""
     mm, area = prism_mesh, 20.0
     eps = np.array([0.5, 1.5, 3.0, 5.0]) * FY / E_S
     for H in (0.0, 2000.0):
@@ -167,15 +166,27 @@ def test_p2_yield_plateau_and_quadratic_newton(prism_mesh):
         steel = F - 1e-3 * eps * W * W
         sigma = np.where(eps * E_S <= FY, E_S * eps, FY + E_S * H / (E_S + H) * (eps - FY / E_S))
         err = np.abs(steel / (area * sigma) - 1.0).max()
-        rates = [[round(r, 2) for r in rec.rates] for rec in recs if rec.rates]
-        print(f"H = {H:g}: steel force error {err:.1e}; Newton orders per increment {rates}")
+        print(f"H = {H:g}: steel force error {err:.1e}")
         assert err < 1e-10
-        if H == 0.0:   # with H > 0 the uniform yield is linear in each branch: ≤ 2 corrections, no orders
-            assert rates and min(r[-1] for r in rates) >= 1.8     # asymptotic: once the line points settle
         if H > 0:
             slope = np.diff(F[1:]) / np.diff(eps[1:] * W * W)
             expect = area / (W * W) * E_S * H / (E_S + H) + 1e-3
             assert np.abs(slope / expect - 1.0).max() < 1e-9
+
+
+def test_p2_newton_is_quadratic_with_damage_and_yielding_bars(prism_mesh):
+    """Damage-hardening concrete, a straight and an inclined bar that yield (H = 1500 MPa), three
+    increments of 0.1 mm: the macro Newton with the embedded steel's tangent and couplings
+    converges quadratically (last observed order of every increment ≥ 1.8)."""
+    bars = [central_bar(30.0), Bar("a", np.array([[5.0, 8.0, 0.0], [52.0, 40.0, 120.0]]), 6.0, 350.0)]
+    fac = embedded_factory(prism_mesh, lambda n, gi: DamageHardening(3e4, 0.2, 1e-4, 0.5, n, gi), bars, 2,
+                           {"hardening_modulus": 1500.0}, "mixture")
+    _, mat, recs, _ = _axial(prism_mesh, fac, [0.1, 0.2, 0.3], 2, NewtonOptions(rtol=1e-12, atol=1e-9))
+    rates = [[round(r, 2) for r in rec.rates] for rec in recs]
+    hist = mat.steel_history()
+    print(f"Newton orders per increment {rates}; {hist}")
+    assert all(r and r[-1] >= 1.8 for r in rates)
+    assert hist["steel.max_plastic_strain"] > 1e-4
 
 
 def test_p1_embedded_equals_smeared(prism_mesh):
