@@ -243,12 +243,7 @@ class EmbeddedSteelMaterial(SteelState, MaterialWrapper):
         rows_q = pos[ppc * cells[:, None] + np.arange(ppc)]            # (l, ppc) rows of the cell's points
         if np.any(rows_q < 0):
             raise ValueError("EmbeddedSteelMaterial: evaluate all points of a cell with steel together")
-        stress = np.array(r.stress, dtype=float, copy=True)
-        tangent = np.array(r.tangent, dtype=float, copy=True).reshape(k, 6, 6)
-        spts = np.unique(rows_q)
-        c = self.fraction_c[points[spts]]
-        stress[spts] *= c[:, None]
-        tangent[spts] *= c[:, None, None]
+        stress, tangent = self._concrete_part(r, points, np.unique(rows_q))
         P, psi, W = st.mandel[lay], st.psi[lay], st.weight[lay]
         host, slot = pos[st.host[lay]], st.slot[lay]
         eps_d = np.einsum("li,lq,lqi->l", P, psi, strain[rows_q])

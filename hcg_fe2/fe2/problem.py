@@ -194,6 +194,7 @@ class MacroProblem:
         self.n_cells_local = cmap.size_local + cmap.num_ghosts
         self._bc_mask_cache = None
         self._strain_operator_cache = None
+        self._lift_scratch = None
 
     def _build_dirichlet(self, dirichlet) -> None:
         """Boundary conditions: a constant per component condition, a function per affine one."""
@@ -418,14 +419,15 @@ class MacroProblem:
         """Lifting of the couplings: b += K (g − u) on the prescribed columns (as apply_lifting for
         the forms), before the reverse scatter of b."""
         PETSc = self._PETSc
-        z = self.u.vector.duplicate()
+        if self._lift_scratch is None:     # a vector of its own: du is still needed by backtrack()
+            self._lift_scratch = self.u.vector.duplicate()
+        z = self._lift_scratch
         with z.localForm() as zl:
             zl.set(0.0)
         self._fpetsc.set_bc(z, self.bcs, self.u.vector, 1.0)          # g − u on the owned prescribed DOFs
         z.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         with z.localForm() as zl:
             ze = zl.array[dofs]
-        z.destroy()
         if np.any(ze != 0.0):
             with self.b.localForm() as bl:
                 np.add.at(bl.array, dofs, np.einsum("uab,ub->ua", K, ze))
@@ -586,5 +588,6 @@ class MacroProblem:
 
     def destroy(self) -> None:
         """Free the PETSc objects."""
-        for obj in (self.ksp, self.A, self.b, self.b_int, self.du):
-            obj.destroy()
+        for obj in (self.ksp, self.A, self.b, self.b_int, self.du, self._lift_scratch):
+            if obj is not None:
+                obj.destroy()

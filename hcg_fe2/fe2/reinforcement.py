@@ -284,6 +284,16 @@ class SteelState:
             self.fraction_c = np.ones(total.shape[0])
         self.concrete_fraction_rule = rule
 
+    def _concrete_part(self, r, points, rows) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 6) stress and (k, 6, 6) tangent of the concrete response ``r`` at the evaluated
+        ``points`` (copies), scaled by the concrete fraction at ``rows`` (the rows with steel)."""
+        stress = np.array(r.stress, dtype=float, copy=True)
+        tangent = np.array(r.tangent, dtype=float, copy=True).reshape(len(points), 6, 6)
+        c = self.fraction_c[points[rows]]
+        stress[rows] *= c[:, None]
+        tangent[rows] *= c[:, None, None]
+        return stress, tangent
+
     @property
     def last_failure(self) -> str:
         return self.concrete.last_failure
@@ -374,17 +384,13 @@ class ReinforcedMaterial(SteelState, MaterialWrapper):
             spts = np.unique(rows)
         if lay.size == 0:
             return r.stress, r.tangent.reshape(k, 6, 6), r.ok, trial
-        stress = np.array(r.stress, dtype=float, copy=True)
-        tangent = np.array(r.tangent, dtype=float, copy=True).reshape(k, 6, 6)
+        stress, tangent = self._concrete_part(r, points, spts)
         P = st.mandel[lay]
         slot = st.slot[lay]
         eps_d = np.einsum("li,li->l", P, strain[rows])
         sig, ep, al, et = uniaxial_j2(eps_d, state["steel_plastic_strain"][rows, slot],
                                       state["steel_hardening"][rows, slot], st.youngs_modulus[lay],
                                       st.hardening_modulus[lay], st.yield_stress[lay])
-        c = self.fraction_c[points[spts]]
-        stress[spts] *= c[:, None]
-        tangent[spts] *= c[:, None, None]
         rho = st.fraction[lay]
         np.add.at(stress, rows, (rho * sig)[:, None] * P)
         np.add.at(tangent, rows, (rho * et)[:, None, None] * np.einsum("li,lj->lij", P, P))
